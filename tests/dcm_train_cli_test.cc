@@ -1,0 +1,196 @@
+// Drives the dcm-train binary as a user would: help, one-line errors on bad
+// arguments, and the synthetic scene through summary, eval and render.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+#include <vector>
+
+#include "tests/testing/command.h"
+
+namespace dcm {
+namespace {
+
+using testing::BinaryPath;
+using testing::CommandResult;
+using testing::RunCommand;
+
+std::string Train() { return BinaryPath("dcm-train"); }
+
+int CountLines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+class DcmTrainCliTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new std::string((std::filesystem::temp_directory_path() /
+                            ("dcm_cli_test." + std::to_string(::getpid())))
+                               .string());
+    std::filesystem::remove_all(*dir_);
+    const CommandResult r =
+        RunCommand(Train() + " data synth --out " + *dir_ + "/synth --seed 3");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  static void TearDownTestSuite() {
+    std::filesystem::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string SynthFlags() {
+    return " --data-root " + *dir_ + "/synth --scene-file " + *dir_ +
+           "/synth/scenes.json";
+  }
+  static std::string* dir_;
+};
+std::string* DcmTrainCliTest::dir_ = nullptr;
+
+TEST_F(DcmTrainCliTest, HelpListsTheSubcommands) {
+  const CommandResult r = RunCommand(Train() + " --help");
+  EXPECT_EQ(r.exit_code, 0);
+  for (const char* word : {"data", "eval", "maps"}) {
+    EXPECT_NE(r.out.find(word), std::string::npos) << word;
+  }
+  const CommandResult sub = RunCommand(Train() + " data summary --help");
+  EXPECT_EQ(sub.exit_code, 0);
+  EXPECT_NE(sub.out.find("--data-root"), std::string::npos);
+}
+
+TEST_F(DcmTrainCliTest, BadArgumentsExitNonZeroWithOneLineNamingTheProblem) {
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"", "subcommand"},
+      {" data summary", "--data-root"},
+      {" data summary --data-root /nonexistent/dcm", "/nonexistent/dcm"},
+      {" eval" + SynthFlags() + " --model magic", "unknown model 'magic'"},
+      {" eval" + SynthFlags() + " --split holiday", "unknown split 'holiday'"},
+      {" data summary" + SynthFlags() + " --scenes nope",
+       "unknown scene 'nope'"},
+      {" data summary" + SynthFlags() + " --frobnicate", "--frobnicate"},
+      {" data render" + SynthFlags() + " --out /tmp/x --label-coverage 2",
+       "label-coverage"},
+      {" maps background --out /tmp/x.png", "--frames DIR or --video FILE"},
+  };
+  for (const auto& [args, needle] : cases) {
+    SCOPED_TRACE(args);
+    const CommandResult r = RunCommand(Train() + args);
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_EQ(CountLines(r.err), 1) << r.err;
+    EXPECT_EQ(r.err.rfind("dcm-train: error: ", 0), 0u) << r.err;
+    EXPECT_NE(r.err.find(needle), std::string::npos) << r.err;
+  }
+}
+
+TEST_F(DcmTrainCliTest, SummaryJsonCountsTheSyntheticScene) {
+  const CommandResult r =
+      RunCommand(Train() + " data summary" + SynthFlags() + " --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["scenes"].size(), 1u);
+  const nlohmann::json& s = j["scenes"][0];
+  EXPECT_EQ(s["name"], "synth");
+  EXPECT_GT(s["windows"].get<int>(), 1000);
+  EXPECT_GT(s["samples"].get<int>(), s["windows"].get<int>());
+  const int split_sum = s["split_windows"]["train"].get<int>() +
+                        s["split_windows"]["val"].get<int>() +
+                        s["split_windows"]["test"].get<int>() +
+                        s["crossing_windows"].get<int>();
+  EXPECT_EQ(split_sum, s["windows"].get<int>());
+}
+
+TEST_F(DcmTrainCliTest, EvalWritesTheTableAndJsonForEveryModel) {
+  const std::string json_path = *dir_ + "/eval.json";
+  const std::string md_path = *dir_ + "/eval.md";
+  const CommandResult r = RunCommand(Train() + " eval" + SynthFlags() +
+                                     " --model linear,cv --json " + json_path +
+                                     " --markdown " + md_path);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("Average"), std::string::npos) << r.out;
+  std::ifstream in(json_path);
+  const nlohmann::json j = nlohmann::json::parse(in);
+  ASSERT_EQ(j["models"].size(), 2u);
+  for (const auto& m : j["models"]) {
+    const auto& px = m["scenes"]["synth"]["pixels"];
+    EXPECT_GT(px["agents"].get<int>(), 100);
+    EXPECT_GT(px["ade"].get<double>(), 0.0);
+    EXPECT_GT(px["fde"].get<double>(), px["ade"].get<double>());
+    EXPECT_GT(m["scenes"]["synth"]["metres"]["ade"].get<double>(), 0.0);
+    EXPECT_EQ(m["average"]["pixels"]["ade"],
+              px["ade"]);  // One scene: average = scene.
+  }
+  // 20 px per metre in the synthetic scene: pixel errors are 20x metre errors.
+  const auto& cv = j["models"][1]["scenes"]["synth"];
+  EXPECT_NEAR(
+      cv["pixels"]["ade"].get<double>() / cv["metres"]["ade"].get<double>(),
+      20.0, 0.5);
+  std::ifstream md(md_path);
+  const std::string table((std::istreambuf_iterator<char>(md)),
+                          std::istreambuf_iterator<char>());
+  EXPECT_NE(table.find("| synth |"), std::string::npos) << table;
+}
+
+TEST_F(DcmTrainCliTest, RenderWritesTracksAndLabelPictures) {
+  const std::string out = *dir_ + "/render";
+  const CommandResult r =
+      RunCommand(Train() + " data render" + SynthFlags() + " --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const cv::Mat reference = cv::imread(*dir_ + "/synth/synth/reference.png");
+  ASSERT_FALSE(reference.empty());
+  for (const char* name :
+       {"synth_tracks.png", "synth_walkable.png", "synth_obstacle.png"}) {
+    const cv::Mat image = cv::imread(out + "/" + name);
+    ASSERT_FALSE(image.empty()) << name;
+    EXPECT_EQ(image.size(), reference.size()) << name;
+  }
+}
+
+TEST_F(DcmTrainCliTest, MalformedAnnotationIsRefusedWithFileAndLine) {
+  const std::string copy = *dir_ + "/broken";
+  std::filesystem::remove_all(copy);
+  std::filesystem::copy(*dir_ + "/synth", copy,
+                        std::filesystem::copy_options::recursive);
+  const std::string obsmat = copy + "/synth/obsmat.txt";
+  std::vector<std::string> lines;
+  {
+    std::ifstream in(obsmat);
+    for (std::string line; std::getline(in, line);) lines.push_back(line);
+  }
+  ASSERT_GT(lines.size(), 10u);
+  lines[4] = "  1.0 2.0 not-a-number 0 0 0 0 0";
+  {
+    std::ofstream out(obsmat);
+    for (const std::string& line : lines) out << line << "\n";
+  }
+  const CommandResult r =
+      RunCommand(Train() + " data summary --data-root " + copy +
+                 " --scene-file " + copy + "/scenes.json");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("obsmat.txt:5: not a finite number: 'not-a-number'"),
+            std::string::npos)
+      << r.err;
+}
+
+TEST_F(DcmTrainCliTest, SameSeedGivesTheSameBytes) {
+  const std::string again = *dir_ + "/again";
+  const CommandResult r =
+      RunCommand(Train() + " data synth --out " + again + " --seed 3");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* f :
+       {"synth/obsmat.txt", "synth/H.txt", "synth/reference.png",
+        "synth/walkable.png", "synth/map.png", "scenes.json"}) {
+    std::ifstream a(*dir_ + "/synth/" + f, std::ios::binary),
+        b(again + "/" + f, std::ios::binary);
+    const std::string sa((std::istreambuf_iterator<char>(a)),
+                         std::istreambuf_iterator<char>());
+    const std::string sb((std::istreambuf_iterator<char>(b)),
+                         std::istreambuf_iterator<char>());
+    EXPECT_FALSE(sa.empty()) << f;
+    EXPECT_EQ(sa, sb) << f;
+  }
+}
+
+}  // namespace
+}  // namespace dcm

@@ -1,0 +1,46 @@
+// Per-scene dataset statistics: `dcm-train data summary`.
+#ifndef DCM_TRAINER_SUMMARY_H_
+#define DCM_TRAINER_SUMMARY_H_
+
+#include <array>
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "trainer/dataset.h"
+#include "trainer/windows.h"
+
+namespace dcm::trainer {
+
+struct SceneSummary {
+  std::string name;
+  int64_t pedestrians = 0;
+  int64_t annotated_frames = 0;
+  int64_t annotations = 0;
+  // Consecutive annotated frames further apart than the frame step (pauses).
+  int64_t frame_gaps = 0;
+  int64_t windows = 0;
+  int64_t samples = 0;
+  std::array<int64_t, kNumSplits> split_windows = {0, 0, 0};
+  std::array<int64_t, kNumSplits> split_samples = {0, 0, 0};
+  // Windows that cross a split boundary and are used nowhere.
+  int64_t crossing_windows = 0;
+  // Fraction of pixel positions inside the image.
+  double inside_image = 0.0;
+};
+
+// Computes the summary of one scene.
+SceneSummary Summarize(const SceneData& scene,
+                       const WindowOptions& window_options,
+                       const SplitOptions& split_options);
+
+// Formats summaries as an aligned text table.
+std::string FormatSummaryTable(const std::vector<SceneSummary>& summaries);
+
+// Returns the summaries as JSON ({"scenes": [...]}).
+nlohmann::json SummaryToJson(const std::vector<SceneSummary>& summaries);
+
+}  // namespace dcm::trainer
+
+#endif  // DCM_TRAINER_SUMMARY_H_

@@ -1,0 +1,181 @@
+// dcm-train: data inspection, baselines evaluation and (later) training.
+// Parses flags, calls the command library, prints one line on error.
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <string>
+
+#include "trainer/commands.h"
+
+namespace {
+
+void AddSceneFlags(CLI::App* cmd, dcm::trainer::SceneSelection* s,
+                   bool data_root_required) {
+  auto* root = cmd->add_option(
+      "--data-root", s->data_root,
+      "Directory the scene description's paths are relative to");
+  if (data_root_required) root->required()->check(CLI::ExistingDirectory);
+  cmd->add_option(
+         "--scene-file", s->scene_file,
+         "Scene description JSON (default: the built-in ETH/UCY description)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--scenes", s->only, "Only these scenes (comma separated)")
+      ->delimiter(',');
+}
+
+int Fail(const std::string& message) {
+  std::fprintf(stderr, "dcm-train: error: %s\n", message.c_str());
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  auto logger = spdlog::stderr_color_mt("trainer");
+  spdlog::set_default_logger(logger);
+  spdlog::set_pattern("[%H:%M:%S.%e] [%n] %v");
+
+  CLI::App app{"dcm-train: Deep Context Maps data, baselines and training"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "dcm-train 0.1.0");
+
+  CLI::App* data = app.add_subcommand("data", "Inspect and render datasets");
+  data->require_subcommand(1);
+  dcm::trainer::DataSummaryOptions summary;
+  CLI::App* summary_cmd = data->add_subcommand(
+      "summary", "Per scene: pedestrians, frames, windows, samples, splits");
+  AddSceneFlags(summary_cmd, &summary.scenes, /*data_root_required=*/true);
+  summary_cmd
+      ->add_option("--json", summary.json_path,
+                   "Write JSON to FILE ('-' prints JSON instead of the table)")
+      ->expected(0, 1)
+      ->default_str("-");
+
+  dcm::trainer::DataSynthOptions synth;
+  CLI::App* synth_cmd =
+      data->add_subcommand("synth",
+                           "Write a seeded synthetic scene with "
+                           "location-specific behaviour (real formats)");
+  synth_cmd
+      ->add_option("--out", synth.out_dir,
+                   "Output directory (gets scenes.json)")
+      ->required();
+  synth_cmd->add_option("--seed", synth.scene.seed, "Random seed")
+      ->capture_default_str();
+  synth_cmd->add_option("--name", synth.scene.name, "Scene name")
+      ->capture_default_str();
+  synth_cmd->add_option("--width", synth.scene.width, "Image width (px)")
+      ->capture_default_str();
+  synth_cmd->add_option("--height", synth.scene.height, "Image height (px)")
+      ->capture_default_str();
+  synth_cmd->add_option("--frames", synth.scene.num_frames, "Annotated frames")
+      ->capture_default_str();
+  synth_cmd
+      ->add_option("--spawn-rate", synth.scene.spawn_rate,
+                   "New agents per frame")
+      ->capture_default_str();
+  bool no_doorway = false, no_one_way = false, no_slow = false,
+       no_kiosk = false, no_social = false;
+  synth_cmd->add_flag("--no-doorway", no_doorway,
+                      "Nobody turns into the doorway on the way");
+  synth_cmd->add_flag("--no-one-way", no_one_way,
+                      "The corridor is walked both ways");
+  synth_cmd->add_flag("--no-slow-zone", no_slow,
+                      "No zone where everyone slows down");
+  synth_cmd->add_flag("--no-kiosk-side", no_kiosk,
+                      "Routes pass the kiosk on either side");
+  synth_cmd->add_flag("--no-social", no_social, "No social repulsion");
+
+  dcm::trainer::DataRenderOptions render;
+  CLI::App* render_cmd =
+      data->add_subcommand("render",
+                           "Write per scene PNGs of the tracks over the "
+                           "reference image and the labels");
+  AddSceneFlags(render_cmd, &render.scenes, /*data_root_required=*/true);
+  render_cmd->add_option("--out", render.out_dir, "Output directory")
+      ->required();
+  render_cmd
+      ->add_option("--label-margin", render.label_margin_px,
+                   "Erosion of label regions in pixels")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  render_cmd
+      ->add_option("--label-coverage", render.label_coverage,
+                   "Fraction of label tiles kept, in [0, 1]")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+
+  CLI::App* maps_cmd = app.add_subcommand("maps", "Build reference images");
+  maps_cmd->require_subcommand(1);
+  dcm::trainer::BackgroundCommandOptions background;
+  CLI::App* background_cmd = maps_cmd->add_subcommand(
+      "background",
+      "Temporal-median reference image from a video or a folder of frames");
+  auto* frames_opt = background_cmd
+                         ->add_option("--frames", background.frames_dir,
+                                      "Folder of frames (read in name order)")
+                         ->check(CLI::ExistingDirectory);
+  background_cmd->add_option("--video", background.video_path, "Video file")
+      ->check(CLI::ExistingFile)
+      ->excludes(frames_opt);
+  background_cmd->add_option("--out", background.out_path, "Output PNG")
+      ->required();
+  background_cmd
+      ->add_option("--max-frames", background.max_frames,
+                   "Frames sampled evenly at most")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+
+  dcm::trainer::EvalOptions eval;
+  CLI::App* eval_cmd = app.add_subcommand(
+      "eval", "Evaluate baselines: the paper's Table I, ADE / FDE in pixels");
+  AddSceneFlags(eval_cmd, &eval.scenes, /*data_root_required=*/true);
+  eval_cmd
+      ->add_option("--model", eval.models,
+                   "Models (comma separated): linear, cv, linear-pykalman, "
+                   "linear-paper, linear-fixed-mean")
+      ->delimiter(',')
+      ->capture_default_str();
+  eval_cmd->add_option("--split", eval.split, "train, val or test")
+      ->capture_default_str();
+  eval_cmd->add_option("--json", eval.json_path,
+                       "Write the results as JSON to FILE");
+  eval_cmd->add_option("--markdown", eval.markdown_path,
+                       "Write the table as Markdown to FILE");
+  eval_cmd->add_option(
+      "--plots", eval.plots_dir,
+      "Write example predictions per scene and model (PNG) into DIR");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    return Fail(std::string(e.what()) + " (see --help)");
+  }
+
+  absl::Status status;
+  try {
+    if (summary_cmd->parsed()) status = dcm::trainer::RunDataSummary(summary);
+    synth.scene.behaviours.doorway = !no_doorway;
+    synth.scene.behaviours.one_way_corridor = !no_one_way;
+    synth.scene.behaviours.slow_zone = !no_slow;
+    synth.scene.behaviours.kiosk_south = !no_kiosk;
+    synth.scene.behaviours.social = !no_social;
+    if (synth_cmd->parsed()) status = dcm::trainer::RunDataSynth(synth);
+    if (render_cmd->parsed()) status = dcm::trainer::RunDataRender(render);
+    if (background_cmd->parsed())
+      status = dcm::trainer::RunBackground(background);
+    if (eval_cmd->parsed()) status = dcm::trainer::RunEval(eval);
+  } catch (const std::exception& e) {
+    return Fail(e.what());
+  }
+  if (!status.ok()) return Fail(std::string(status.message()));
+  return 0;
+}

@@ -1,0 +1,93 @@
+#include "trainer/windows.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace dcm::trainer {
+
+const char* SplitName(Split split) {
+  switch (split) {
+    case Split::kTrain:
+      return "train";
+    case Split::kVal:
+      return "val";
+    case Split::kTest:
+      return "test";
+  }
+  return "?";
+}
+
+std::vector<Window> MakeWindows(const SceneData& scene,
+                                const WindowOptions& options) {
+  const int step = scene.spec.frame_step;
+  const int len = options.seq_len();
+  std::vector<Window> windows;
+  for (size_t i = 0; i < scene.frames.size(); ++i) {
+    const int64_t start = scene.frames[i];
+    Window window;
+    window.start_frame = start;
+    window.start_index = static_cast<int>(i);
+    for (const Track& track : scene.tracks) {
+      auto it = track.pixel.find(start);
+      if (it == track.pixel.end()) continue;
+      AgentWindow agent;
+      agent.agent = track.agent;
+      agent.pixel.reserve(len);
+      agent.world.reserve(len);
+      // Track frames are ordered, so the next len entries must be exactly
+      // start, start + step, ... for the agent to be present throughout.
+      auto world_it = track.world.find(start);
+      bool complete = true;
+      for (int k = 0; k < len; ++k, ++it, ++world_it) {
+        if (it == track.pixel.end() ||
+            it->first != start + static_cast<int64_t>(k) * step) {
+          complete = false;
+          break;
+        }
+        agent.pixel.push_back(it->second);
+        agent.world.push_back(world_it->second);
+      }
+      if (complete) window.agents.push_back(std::move(agent));
+    }
+    if (!window.agents.empty()) windows.push_back(std::move(window));
+  }
+  return windows;
+}
+
+SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
+                         const SplitOptions& options,
+                         const WindowOptions& window_options) {
+  const int n = static_cast<int>(scene.frames.size());
+  SplitWindows out;
+  const int train_end = static_cast<int>(std::floor(options.train * n));
+  const int val_end =
+      static_cast<int>(std::floor((options.train + options.val) * n));
+  out.first_index = {0, train_end, val_end};
+  out.end_index = {train_end, val_end, n};
+  const int64_t span = static_cast<int64_t>(window_options.seq_len() - 1) *
+                       scene.spec.frame_step;
+  for (Window& w : windows) {
+    const int64_t last_frame = w.start_frame + span;
+    bool placed = false;
+    for (int s = 0; s < kNumSplits; ++s) {
+      if (out.first_index[s] >= out.end_index[s]) continue;
+      const int64_t lo = scene.frames[out.first_index[s]];
+      const int64_t hi = scene.frames[out.end_index[s] - 1];
+      if (w.start_frame >= lo && last_frame <= hi) {
+        out.windows[s].push_back(std::move(w));
+        placed = true;
+        break;
+      }
+    }
+    if (!placed) ++out.crossing;
+  }
+  return out;
+}
+
+int64_t CountSamples(const std::vector<Window>& windows) {
+  int64_t n = 0;
+  for (const Window& w : windows) n += static_cast<int64_t>(w.agents.size());
+  return n;
+}
+
+}  // namespace dcm::trainer

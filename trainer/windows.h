@@ -1,0 +1,88 @@
+// Windows and splits exactly as the paper: 18 consecutive annotated frames
+// (observe 10, predict 8), only agents present in all of them, every frame a
+// possible start; a per-scene temporal split 60/10/30 in which no window
+// crosses a boundary.
+#ifndef DCM_TRAINER_WINDOWS_H_
+#define DCM_TRAINER_WINDOWS_H_
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/geometry.h"
+#include "trainer/dataset.h"
+
+namespace dcm::trainer {
+
+struct WindowOptions {
+  // Observed steps (the paper's O).
+  int obs_len = 10;
+  // Predicted steps (the paper's P).
+  int pred_len = 8;
+
+  int seq_len() const { return obs_len + pred_len; }
+};
+
+// One agent's positions over a window: seq_len points, observed first.
+struct AgentWindow {
+  int64_t agent = 0;
+  std::vector<Point2> pixel;
+  std::vector<Point2> world;
+};
+
+// A window of seq_len frames starting at `start_frame`, with every agent that
+// is present in all of them (at least one). The agents of a window are
+// predicted together (social pooling sees them all).
+struct Window {
+  int64_t start_frame = 0;
+  // Index of start_frame in SceneData::frames.
+  int start_index = 0;
+  std::vector<AgentWindow> agents;
+};
+
+// Returns every window of `scene`: for each annotated frame f, the frames
+// f, f + step, ..., f + (seq_len - 1) * step, with the agents present at all
+// of them; frames with no such agent give no window.
+std::vector<Window> MakeWindows(const SceneData& scene,
+                                const WindowOptions& options);
+
+enum class Split { kTrain = 0, kVal = 1, kTest = 2 };
+inline constexpr int kNumSplits = 3;
+// Returns "train", "val" or "test".
+const char* SplitName(Split split);
+
+struct SplitOptions {
+  // Fractions of a scene's annotated frames, in time order.
+  double train = 0.6;
+  double val = 0.1;
+  // The test split is the rest.
+};
+
+// A scene's windows assigned to the temporal splits. Split s covers the
+// annotated frames with index in [first_index[s], end_index[s]); a window
+// belongs to a split only if all its frames lie inside; windows that cross a
+// boundary are counted in `crossing` and used nowhere.
+struct SplitWindows {
+  std::array<std::vector<Window>, kNumSplits> windows;
+  std::array<int, kNumSplits> first_index = {0, 0, 0};
+  std::array<int, kNumSplits> end_index = {0, 0, 0};
+  int crossing = 0;
+
+  const std::vector<Window>& operator[](Split s) const {
+    return windows[static_cast<int>(s)];
+  }
+};
+
+// Splits `windows` (from MakeWindows on `scene`) on time. The boundaries are
+// floor(train * N) and floor((train + val) * N) for N annotated frames.
+SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
+                         const SplitOptions& options,
+                         const WindowOptions& window_options);
+
+// Total number of agent windows ("samples").
+int64_t CountSamples(const std::vector<Window>& windows);
+
+}  // namespace dcm::trainer
+
+#endif  // DCM_TRAINER_WINDOWS_H_
