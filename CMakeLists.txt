@@ -27,6 +27,7 @@ set(DCM_ETHUCY_ROOT "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data/ethucy"
     CACHE PATH "Root of the real ETH/UCY data (tests skip when absent)")
 
 add_subdirectory(common)
+add_subdirectory(store)
 add_subdirectory(maps)
 add_subdirectory(predictor)
 add_subdirectory(trainer)
