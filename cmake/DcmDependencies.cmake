@@ -7,6 +7,9 @@ find_package(nlohmann_json CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Eigen3 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+# LibTorch 1.13 (Debian's libtorch-dev, CPU, OpenMP). Only the model code in
+# predictor/ includes it; see README "Build cost".
+find_package(Torch REQUIRED)
 if(DCM_BUILD_TESTS)
   find_package(GTest CONFIG REQUIRED)
 endif()

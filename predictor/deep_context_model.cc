@@ -1,0 +1,320 @@
+#include "predictor/deep_context_model.h"
+
+#include <filesystem>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
+
+namespace dcm::predictor {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr char kGeneratorFile[] = "generator.pt";
+constexpr char kDiscriminatorFile[] = "discriminator.pt";
+constexpr char kAuxiliaryFile[] = "map_auxiliary.pt";
+constexpr char kMapKey[] = "map";
+
+std::string Shape(c10::IntArrayRef sizes) {
+  std::string s = "[";
+  for (size_t d = 0; d < sizes.size(); ++d)
+    absl::StrAppend(&s, d == 0 ? "" : ", ", sizes[d]);
+  return s + "]";
+}
+
+// Archive keys cannot hold the '.' of nested parameter names.
+std::string Key(const std::string& name) {
+  return absl::StrReplaceAll(name, {{".", "__"}});
+}
+
+// Runs `f` (returning absl::Status) and turns LibTorch / std exceptions into
+// `code` errors prefixed with `what`. The one exception boundary of this file.
+template <typename Fn>
+absl::Status Guard(absl::StatusCode code, const std::string& what, Fn&& f) {
+  try {
+    return f();
+  } catch (const c10::Error& e) {
+    return absl::Status(code,
+                        absl::StrCat(what, ": ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::Status(code, absl::StrCat(what, ": ", e.what()));
+  }
+}
+
+absl::Status EnsureParent(const std::string& file) {
+  std::error_code ec;
+  const fs::path parent = fs::path(file).parent_path();
+  if (!parent.empty()) fs::create_directories(parent, ec);
+  if (ec) {
+    return absl::InternalError(
+        absl::StrCat(file, ": cannot create directory: ", ec.message()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SaveModule(const torch::nn::Module& module,
+                        const std::string& file) {
+  absl::Status s = EnsureParent(file);
+  if (!s.ok()) return s;
+  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+    torch::serialize::OutputArchive archive;
+    for (const auto& p : module.named_parameters(/*recurse=*/true)) {
+      archive.write(Key(p.key()), p.value().detach(), /*is_buffer=*/false);
+    }
+    for (const auto& b : module.named_buffers(/*recurse=*/true)) {
+      archive.write(Key(b.key()), b.value().detach(), /*is_buffer=*/true);
+    }
+    archive.save_to(file);
+    return absl::OkStatus();
+  });
+}
+
+// Reads every parameter and buffer of `module` from `file`, checks names,
+// shapes and dtypes, and only then copies them in (all or nothing).
+absl::Status LoadModule(torch::nn::Module& module, const std::string& file) {
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec))
+    return absl::NotFoundError(absl::StrCat(file, ": no such file"));
+  torch::serialize::InputArchive archive;
+  absl::Status s =
+      Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
+        archive.load_from(file);
+        return absl::OkStatus();
+      });
+  if (!s.ok()) return s;
+  struct Item {
+    torch::Tensor target;
+    torch::Tensor loaded;
+  };
+  std::vector<Item> items;
+  auto collect = [&](const std::string& name, const torch::Tensor& target,
+                     bool is_buffer) -> absl::Status {
+    torch::Tensor loaded;
+    absl::Status st =
+        Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
+          if (!archive.try_read(Key(name), loaded, is_buffer) ||
+              !loaded.defined()) {
+            return absl::DataLossError(
+                absl::StrCat(file, ": tensor '", name, "' is missing"));
+          }
+          return absl::OkStatus();
+        });
+    if (!st.ok()) return st;
+    if (loaded.sizes() != target.sizes()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          file, ": tensor '", name, "' has shape ", Shape(loaded.sizes()),
+          ", expected ", Shape(target.sizes())));
+    }
+    if (loaded.scalar_type() != target.scalar_type()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": tensor '", name, "' has dtype ",
+                       c10::toString(loaded.scalar_type()), ", expected ",
+                       c10::toString(target.scalar_type())));
+    }
+    items.push_back({target, loaded});
+    return absl::OkStatus();
+  };
+  for (const auto& p : module.named_parameters(true)) {
+    if (!(s = collect(p.key(), p.value(), false)).ok()) return s;
+  }
+  for (const auto& b : module.named_buffers(true)) {
+    if (!(s = collect(b.key(), b.value(), true)).ok()) return s;
+  }
+  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+    torch::NoGradGuard no_grad;
+    for (Item& item : items) item.target.copy_(item.loaded);
+    return absl::OkStatus();
+  });
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<DeepContextModel>> DeepContextModel::Create(
+    const ModelConfig& config, const std::vector<MapSize>& scenes) {
+  absl::Status s = ValidateModelConfig(config);
+  if (!s.ok()) return s;
+  for (size_t i = 0; i < scenes.size(); ++i) {
+    if (scenes[i].height <= 0 || scenes[i].width <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("scene ", i, " has map size ", scenes[i].height, " x ",
+                       scenes[i].width));
+    }
+  }
+  std::unique_ptr<DeepContextModel> model;
+  s = Guard(absl::StatusCode::kInternal, "DeepContextModel::Create",
+            [&]() -> absl::Status {
+              model.reset(new DeepContextModel(config, scenes));
+              return absl::OkStatus();
+            });
+  if (!s.ok()) return s;
+  return model;
+}
+
+DeepContextModel::DeepContextModel(const ModelConfig& config,
+                                   std::vector<MapSize> scenes)
+    : config_(config), scenes_(std::move(scenes)) {
+  generator_ = TrajectoryGenerator(config_);
+  discriminator_ = TrajectoryDiscriminator(config_);
+  maps_ = ContextMaps(ContextMapsOptions{.features = config_.map_features,
+                                         .init_std = config_.map_init_std});
+  for (const MapSize& m : scenes_) maps_->AddScene(m.height, m.width);
+  if (config_.use_maps) auxiliary_ = MapAuxiliary(config_);
+}
+
+std::vector<torch::Tensor> DeepContextModel::generator_parameters() const {
+  std::vector<torch::Tensor> params = generator_->parameters();
+  if (config_.use_maps) {
+    for (const auto& p : maps_->parameters()) params.push_back(p);
+    for (const auto& p : auxiliary_->parameters()) params.push_back(p);
+  }
+  return params;
+}
+
+std::vector<torch::Tensor> DeepContextModel::discriminator_parameters() const {
+  return discriminator_->parameters();
+}
+
+void DeepContextModel::train(bool on) {
+  generator_->train(on);
+  discriminator_->train(on);
+  maps_->train(on);
+  if (auxiliary_) auxiliary_->train(on);
+}
+
+absl::Status DeepContextModel::SaveNetworks(const std::string& dir) const {
+  const fs::path d(dir);
+  absl::Status s = SaveModule(*generator_, (d / kGeneratorFile).string());
+  if (!s.ok()) return s;
+  s = SaveModule(*discriminator_, (d / kDiscriminatorFile).string());
+  if (!s.ok() || !config_.use_maps) return s;
+  return SaveModule(*auxiliary_, (d / kAuxiliaryFile).string());
+}
+
+absl::Status DeepContextModel::LoadNetworks(const std::string& dir) {
+  const fs::path d(dir);
+  absl::Status s = LoadModule(*generator_, (d / kGeneratorFile).string());
+  if (!s.ok()) return s;
+  s = LoadModule(*discriminator_, (d / kDiscriminatorFile).string());
+  if (!s.ok() || !config_.use_maps) return s;
+  return LoadModule(*auxiliary_, (d / kAuxiliaryFile).string());
+}
+
+absl::Status DeepContextModel::SaveMap(int64_t index,
+                                       const std::string& file) const {
+  if (index < 0 || index >= maps_->num_scenes()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("SaveMap: no scene ", index));
+  }
+  absl::Status s = EnsureParent(file);
+  if (!s.ok()) return s;
+  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+    torch::serialize::OutputArchive archive;
+    archive.write(kMapKey, maps_->map(index).detach(), /*is_buffer=*/true);
+    archive.save_to(file);
+    return absl::OkStatus();
+  });
+}
+
+absl::Status DeepContextModel::LoadMap(int64_t index, const std::string& file) {
+  if (index < 0 || index >= maps_->num_scenes()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": LoadMap: no scene ", index));
+  }
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec))
+    return absl::NotFoundError(absl::StrCat(file, ": no such file"));
+  torch::Tensor loaded;
+  absl::Status s =
+      Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
+        torch::serialize::InputArchive archive;
+        archive.load_from(file);
+        if (!archive.try_read(kMapKey, loaded, /*is_buffer=*/true) ||
+            !loaded.defined()) {
+          return absl::DataLossError(
+              absl::StrCat(file, ": no tensor '", kMapKey, "'"));
+        }
+        return absl::OkStatus();
+      });
+  if (!s.ok()) return s;
+  const torch::Tensor& target = maps_->map(index);
+  if (loaded.sizes() != target.sizes() ||
+      loaded.scalar_type() != target.scalar_type()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": map of scene ", index, " has shape ", Shape(loaded.sizes()),
+        " (", c10::toString(loaded.scalar_type()), "), expected ",
+        Shape(target.sizes()), " (", c10::toString(target.scalar_type()),
+        ") = [map_features, height, width]"));
+  }
+  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+    torch::NoGradGuard no_grad;
+    maps_->map(index).copy_(loaded);
+    return absl::OkStatus();
+  });
+}
+
+absl::Status DeepContextModel::Save(const std::string& dir) const {
+  absl::Status s = SaveNetworks(dir);
+  if (!s.ok() || !config_.use_maps) return s;
+  for (int64_t i = 0; i < maps_->num_scenes(); ++i) {
+    s = SaveMap(
+        i, (fs::path(dir) / "maps" / std::to_string(i) / "map.pt").string());
+    if (!s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DeepContextModel::Load(const std::string& dir) {
+  absl::Status s = LoadNetworks(dir);
+  if (!s.ok() || !config_.use_maps) return s;
+  for (int64_t i = 0; i < maps_->num_scenes(); ++i) {
+    s = LoadMap(
+        i, (fs::path(dir) / "maps" / std::to_string(i) / "map.pt").string());
+    if (!s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<torch::Tensor> DeepContextModel::Predict(
+    const TrajectoryBatch& batch, int num_samples,
+    c10::optional<at::Generator> generator, torch::Tensor noise) {
+  if (num_samples < 1)
+    return absl::InvalidArgumentError("Predict: num_samples must be >= 1");
+  absl::Status s = ValidateBatch(batch, config_.obs_len, config_.pred_len,
+                                 /*require_future=*/false,
+                                 config_.use_maps ? maps_->num_scenes() : -1);
+  if (!s.ok()) return s;
+  if (noise.defined() && config_.noise_dim > 0) {
+    const int64_t rows = config_.noise_mix == NoiseMix::kGlobal
+                             ? batch.num_windows()
+                             : batch.num_agents();
+    if (noise.dim() != 3 || noise.size(0) != num_samples ||
+        noise.size(1) != rows || noise.size(2) != config_.noise_dim) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "Predict: noise has shape ", Shape(noise.sizes()), ", expected [",
+          num_samples, ", ", rows, ", ", config_.noise_dim, "]"));
+    }
+  }
+  torch::Tensor result;
+  s = Guard(absl::StatusCode::kInternal, "Predict", [&]() -> absl::Status {
+    c10::InferenceMode guard;
+    const torch::Tensor last =
+        batch.obs_abs.select(0, batch.obs_abs.size(0) - 1);
+    std::vector<torch::Tensor> samples;
+    for (int k = 0; k < num_samples; ++k) {
+      torch::Tensor z;
+      if (config_.noise_dim > 0)
+        z = noise.defined() ? noise[k] : SampleNoise(config_, batch, generator);
+      samples.push_back(RelativeToAbsolute(
+          generator_->forward(batch, maps_or_null(), z), last));
+    }
+    result = torch::stack(samples);
+    return absl::OkStatus();
+  });
+  if (!s.ok()) return s;
+  return result;
+}
+
+}  // namespace dcm::predictor

@@ -1,0 +1,87 @@
+#include "predictor/losses.h"
+
+namespace dcm::predictor {
+namespace {
+
+torch::Tensor Bce(const torch::Tensor& logits, double target) {
+  return torch::binary_cross_entropy_with_logits(
+      logits, torch::full_like(logits, target));
+}
+
+// Squared error per (sample, agent): [..., P, B, 2] -> [..., B].
+torch::Tensor PerAgentSquaredError(const torch::Tensor& pred_rel,
+                                   const torch::Tensor& gt_rel,
+                                   const torch::Tensor& scale, bool in_pixels) {
+  torch::Tensor diff = pred_rel - gt_rel;
+  if (!in_pixels) diff = diff / scale.to(diff.scalar_type()).view({-1, 1});
+  // Sum over x, y and then over time (dim -3).
+  return diff.pow(2).sum(-1).sum(-2);
+}
+
+torch::Tensor OrZero(const torch::Tensor& t) {
+  return t.defined() ? t : torch::zeros({});
+}
+
+}  // namespace
+
+torch::Tensor GeneratorAdversarialLoss(const torch::Tensor& fake_logits,
+                                       const ModelConfig& config) {
+  return Bce(fake_logits, config.g_target_label);
+}
+
+torch::Tensor DiscriminatorLoss(const torch::Tensor& real_logits,
+                                const torch::Tensor& fake_logits,
+                                const ModelConfig& config) {
+  return Bce(real_logits, config.d_real_label) +
+         Bce(fake_logits, config.d_fake_label);
+}
+
+torch::Tensor TrajectoryL2Loss(const torch::Tensor& pred_rel,
+                               const torch::Tensor& gt_rel,
+                               const torch::Tensor& scale, bool in_pixels) {
+  TORCH_CHECK(pred_rel.dim() == 3 && pred_rel.sizes() == gt_rel.sizes(),
+              "TrajectoryL2Loss: pred_rel and gt_rel must both be [P, B, 2]");
+  return PerAgentSquaredError(pred_rel, gt_rel, scale, in_pixels).mean();
+}
+
+torch::Tensor VarietyL2Loss(const torch::Tensor& pred_rel_k,
+                            const torch::Tensor& gt_rel,
+                            const torch::Tensor& scale,
+                            const torch::Tensor& seq_start_end, bool in_pixels,
+                            bool per_window) {
+  TORCH_CHECK(
+      pred_rel_k.dim() == 4 && pred_rel_k[0].sizes() == gt_rel.sizes(),
+      "VarietyL2Loss: pred_rel_k must be [K, P, B, 2] with gt_rel [P, B, 2]");
+  const int64_t b = gt_rel.size(1);
+  const torch::Tensor err =
+      PerAgentSquaredError(pred_rel_k, gt_rel.unsqueeze(0), scale,
+                           in_pixels);  // [K, B]
+  if (!per_window) return std::get<0>(err.min(0)).mean();
+  const torch::Tensor n =
+      seq_start_end.select(1, 1) - seq_start_end.select(1, 0);
+  const torch::Tensor window =
+      torch::arange(seq_start_end.size(0), torch::kLong).repeat_interleave(n);
+  const torch::Tensor per_win =
+      torch::zeros({err.size(0), seq_start_end.size(0)}, err.options())
+          .index_add(1, window, err);
+  return std::get<0>(per_win.min(0)).sum() / static_cast<double>(b);
+}
+
+GeneratorLossTerms TotalGeneratorLoss(const ModelConfig& config,
+                                      const AuxLosses& aux,
+                                      const torch::Tensor& score,
+                                      const torch::Tensor& traj) {
+  GeneratorLossTerms t;
+  t.score = OrZero(score);
+  t.traj = OrZero(traj);
+  t.image = config.use_maps ? OrZero(aux.image) : torch::zeros({});
+  t.sparsity = config.use_maps ? OrZero(aux.sparsity) : torch::zeros({});
+  t.labels = (config.use_maps && config.use_labels) ? OrZero(aux.labels)
+                                                    : torch::zeros({});
+  t.total = config.w_image * t.image + config.w_labels * t.labels +
+            config.w_sparsity * t.sparsity + config.w_score * t.score +
+            config.w_traj * t.traj;
+  return t;
+}
+
+}  // namespace dcm::predictor

@@ -1,0 +1,126 @@
+// ModelConfig: every hyper-parameter of the Deep Context Maps model (Social
+// GAN generator + discriminator, context maps, map decoders/encoder, loss
+// weights). A plain struct with documented defaults; it goes into checkpoint
+// manifests as JSON. This header does not include LibTorch.
+//
+// The paper's table rows are flags of one code path:
+//   S-GAN           use_maps=false use_pooling=false
+//   S-GAN-P         use_maps=false use_pooling=true
+//   Ours            use_maps=true  use_pooling=true  use_labels=true
+//   Ours no pooling use_maps=true  use_pooling=false use_labels=true
+//   Ours no labels  use_maps=true  use_pooling=true  use_labels=false
+// (see ModelConfigForRow). Choices where the paper is silent: docs/model.md.
+#ifndef DCM_PREDICTOR_MODEL_CONFIG_H_
+#define DCM_PREDICTOR_MODEL_CONFIG_H_
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "nlohmann/json.hpp"
+
+namespace dcm::predictor {
+
+// Distribution of the generator's noise z.
+enum class NoiseType { kGaussian = 0, kUniform = 1 };  // N(0,1) / U(-1,1)
+// kGlobal: one z per window, shared by its agents (released sgan-p models);
+// kPerAgent: one z per agent (SGAN's 'ped').
+enum class NoiseMix { kGlobal = 0, kPerAgent = 1 };
+
+struct ModelConfig {
+  // ---- Sequence lengths (the paper's O and P). ----
+  int obs_len = 10;
+  int pred_len = 8;
+
+  // ---- Generator (released sgan-p sizes). ----
+  // E: Linear(2 -> E) embedding of a normalised displacement.
+  int embedding_dim = 16;
+  // LSTM hidden sizes of the generator's encoder and decoder.
+  int encoder_hidden = 32;
+  int decoder_hidden = 32;
+  // Hidden width of the context MLP [H_enc (+ bottleneck), mlp, H_dec - noise].
+  int mlp_dim = 64;
+  // PoolHiddenNet output size P and its hidden width (SGAN hard-codes 512).
+  int bottleneck_dim = 8;
+  int pool_hidden = 512;
+  // Noise z (enters only through the decoder's initial hidden state).
+  // 0 disables noise (deterministic generator). Must be < decoder_hidden.
+  int noise_dim = 8;
+  NoiseType noise_type = NoiseType::kGaussian;
+  NoiseMix noise_mix = NoiseMix::kGlobal;
+  // Social pooling (PoolHiddenNet, once after the encoder) in the generator.
+  bool use_pooling = true;
+
+  // ---- Discriminator (released sgan-p: 'global' D with hidden 48). ----
+  int disc_embedding_dim = 16;
+  int disc_hidden = 48;
+  int disc_mlp_dim = 64;
+  // true: classifier input = PoolHiddenNet(h) pooled at the first observed
+  // position (SGAN d_type 'global'); false: classifier input = h ('local').
+  bool disc_pooling = true;
+
+  // ---- Context maps. ----
+  // Generator (and discriminator) read map patches; aux losses are trained.
+  bool use_maps = true;
+  // The semantic label loss L_labels (w2) is used. Requires use_maps.
+  bool use_labels = true;
+  // F_map, channels of every map. 2 because MapEncoder_R's head ends in 2
+  // channels and L_image compares its output with M (docs/model.md).
+  int map_features = 2;
+  // Standard deviation of the maps' Gaussian initialisation (mean 0).
+  double map_init_std = 0.1;
+  // Side of the square patch C_{i,t} read at each position (pixels).
+  int patch_size = 10;
+  // Size of MapDecoder_P's output e_m (concatenated with e_t).
+  int map_embedding_dim = 16;
+  // Random patches per scene for L_image / L_labels / L_sparsity, and their
+  // side in map pixels. aux_patch_size >= 64 (MapEncoder_R has stride 32;
+  // its BatchNorm needs >= 2x2 values per channel even for one patch).
+  int aux_patch_size = 64;
+  int aux_patches_per_scene = 2;
+  // Channel width of MapEncoder_R's ResNet18 stem (64 = real ResNet18; 16
+  // costs ~16x less compute). Stage widths are 1x, 2x, 4x, 8x this.
+  int resnet_base_width = 64;
+  // The epsilon of the paper's finite-difference kernels.
+  double sparsity_epsilon = 1.0;
+
+  // ---- Loss weights (paper IV.C) and loss options. ----
+  double w_image = 0.05;    // w1
+  double w_labels = 0.05;   // w2
+  double w_sparsity = 0.5;  // w3
+  double w_score = 1.0;     // w4 (adversarial)
+  double w_traj = 0.1;      // w5
+  // L_traj on pixel displacements (true, the paper's units: w4/w5 were
+  // tuned for them) or on normalised displacements rel/scale (false).
+  bool traj_loss_in_pixels = true;
+  // Best-of-k ("variety") L_traj, SGAN section 8: the trainer draws best_k
+  // samples and calls VarietyL2Loss. 1 = plain L_traj.
+  int best_k = 1;
+  // BCE targets. d_real_label < 1 is one-sided label smoothing; fake and
+  // generator targets are deterministic (docs/model.md, SGAN bug G2).
+  double d_real_label = 0.9;
+  double d_fake_label = 0.0;
+  double g_target_label = 1.0;
+};
+
+// Returns OK if the config is usable, else INVALID_ARGUMENT naming the field.
+absl::Status ValidateModelConfig(const ModelConfig& config);
+
+// Serialises every field (enums as strings: "gaussian"/"uniform",
+// "global"/"per_agent").
+nlohmann::json ModelConfigToJson(const ModelConfig& config);
+
+// Parses a config. Missing fields keep their defaults; an unknown field, a
+// wrongly typed value or a config failing ValidateModelConfig gives
+// INVALID_ARGUMENT naming the field.
+absl::StatusOr<ModelConfig> ModelConfigFromJson(const nlohmann::json& json);
+
+// Returns the default config with the flags of one paper row: "sgan",
+// "sgan-p", "ours", "ours-no-pooling", "ours-no-labels". INVALID_ARGUMENT for
+// another name.
+absl::StatusOr<ModelConfig> ModelConfigForRow(absl::string_view row);
+
+}  // namespace dcm::predictor
+
+#endif  // DCM_PREDICTOR_MODEL_CONFIG_H_

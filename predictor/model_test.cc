@@ -1,0 +1,552 @@
+// Unit tests of the LibTorch model pieces: PatchSelection, the map decoders
+// and encoder, the auxiliary losses, pooling, generator, discriminator and
+// the loss functions.
+#include <torch/torch.h>
+
+#include <cmath>
+#include <vector>
+
+#include "gtest/gtest.h"
+#include "predictor/context_maps.h"
+#include "predictor/losses.h"
+#include "predictor/map_auxiliary.h"
+#include "predictor/model_config.h"
+#include "predictor/model_test_util.h"
+#include "predictor/sgan.h"
+
+namespace dcm::predictor {
+namespace {
+
+using testing::MakeBatch;
+using testing::PatchMask;
+using testing::SmallConfig;
+
+const auto* const kEnv =
+    ::testing::AddGlobalTestEnvironment(new testing::TorchThreadsEnvironment);
+
+// Naive crop: one patch at a time, pixel by pixel, zero outside.
+torch::Tensor NaivePatch(const torch::Tensor& map, double x, double y,
+                         int64_t p) {
+  const int64_t c = map.size(0), h = map.size(1), w = map.size(2);
+  const int64_t cx = static_cast<int64_t>(std::floor(x + 0.5));
+  const int64_t cy = static_cast<int64_t>(std::floor(y + 0.5));
+  torch::Tensor out = torch::zeros({c, p, p});
+  for (int64_t r = 0; r < p; ++r) {
+    for (int64_t q = 0; q < p; ++q) {
+      const int64_t row = cy - p / 2 + r, col = cx - p / 2 + q;
+      if (row >= 0 && row < h && col >= 0 && col < w) {
+        for (int64_t k = 0; k < c; ++k) out[k][r][q] = map[k][row][col];
+      }
+    }
+  }
+  return out;
+}
+
+TEST(PatchSelectionTest, EqualsNaiveCropIncludingBordersAndCorners) {
+  torch::manual_seed(3);
+  const torch::Tensor map = torch::randn({3, 13, 17});
+  const float w = 16, h = 12;
+  // Corners, the four borders, the centre, outside the image, .5 rounding.
+  const std::vector<std::pair<float, float>> pts = {
+      {0, 0},     {w, 0},     {0, h},       {w, h},       {8, 0},
+      {8, h},     {0, 6},     {w, 6},       {8.4f, 6.6f}, {-3, -2},
+      {w + 4, 5}, {7, h + 9}, {2.5f, 3.5f}, {-30, 50},    {1.49f, 10.51f}};
+  std::vector<float> flat;
+  for (auto [x, y] : pts) {
+    flat.push_back(x);
+    flat.push_back(y);
+  }
+  const torch::Tensor centres = torch::tensor(flat).view({-1, 2});
+  for (int64_t p : {10, 5, 1}) {
+    const torch::Tensor got = PatchSelection(map, centres, p);
+    ASSERT_EQ(got.sizes(), (std::vector<int64_t>{
+                               static_cast<int64_t>(pts.size()), 3, p, p}));
+    for (size_t n = 0; n < pts.size(); ++n) {
+      EXPECT_TRUE(
+          torch::equal(got[n], NaivePatch(map, pts[n].first, pts[n].second, p)))
+          << "p=" << p << " point " << n;
+    }
+  }
+  // Centre convention: for p = 10 the centre pixel sits at index 5.
+  const torch::Tensor one =
+      PatchSelection(map, torch::tensor({{8.f, 6.f}}), 10);
+  EXPECT_TRUE(torch::equal(one[0].select(1, 5).select(1, 5),
+                           map.select(1, 6).select(1, 8)));
+}
+
+TEST(PatchSelectionTest, GradientOnlyAtPatchPixels) {
+  const torch::Tensor map = torch::randn({2, 30, 40}).requires_grad_(true);
+  const torch::Tensor centres =
+      torch::tensor({{3.f, 4.f}, {39.f, 29.f}, {20.f, 15.f}});
+  PatchSelection(map, centres, 10).pow(2).sum().backward();
+  const torch::Tensor nonzero = (map.grad().abs().sum(0) > 0);
+  EXPECT_TRUE(torch::equal(nonzero, PatchMask(30, 40, centres, 10)));
+}
+
+TEST(ContextMapsTest, AddSceneAndMultiSceneSelect) {
+  torch::manual_seed(1);
+  ContextMaps maps(ContextMapsOptions{.features = 3, .init_std = 0.5});
+  EXPECT_EQ(maps->AddScene(20, 30), 0);
+  EXPECT_EQ(maps->AddScene(25, 15), 1);
+  EXPECT_EQ(maps->AddScene(10, 10), 2);
+  ASSERT_EQ(maps->named_parameters().size(), 3u);
+  EXPECT_TRUE(maps->named_parameters().contains("map_1"));
+  EXPECT_EQ(maps->map(1).sizes(), (std::vector<int64_t>{3, 25, 15}));
+  EXPECT_NEAR(maps->map(0).std().item<double>(), 0.5, 0.05);
+
+  const torch::Tensor scene = torch::tensor({1, 0, 2, 1, 0}, torch::kLong);
+  const torch::Tensor centres = torch::tensor(
+      {{2.f, 3.f}, {29.f, 0.f}, {5.f, 5.f}, {14.f, 24.f}, {10.f, 10.f}});
+  const torch::Tensor got = maps->Select(scene, centres, 6);
+  for (int64_t n = 0; n < 5; ++n) {
+    const torch::Tensor want = PatchSelection(
+        maps->map(scene[n].item<int64_t>()), centres.slice(0, n, n + 1), 6);
+    EXPECT_TRUE(torch::equal(got[n], want[0])) << n;
+  }
+  EXPECT_TRUE(got.requires_grad());
+  EXPECT_FALSE(
+      maps->Select(scene, centres, 6, /*detach=*/true).requires_grad());
+}
+
+TEST(SparsityLossTest, KnownMapByHand) {
+  // Channel 0: [[0, 1, 3], [2, 2, 0]]; horizontal |diffs| 1 + 2 + 0 + 2 = 5,
+  // vertical 2 + 1 + 3 = 6. Channel 1 constant: 0. Mean over 12 elements.
+  const torch::Tensor m = torch::tensor({0.f, 1.f, 3.f, 2.f, 2.f, 0.f, 4.f, 4.f,
+                                         4.f, 4.f, 4.f, 4.f})
+                              .view({1, 2, 2, 3});
+  EXPECT_NEAR(SparsityLoss(m, 1.0).item<double>(), 11.0 / 12.0, 1e-6);
+  EXPECT_NEAR(SparsityLoss(m, 0.5).item<double>(), 5.5 / 12.0, 1e-6);
+  // Same through the paper's two 3x3 kernels as convolutions (zero padding
+  // would add border terms; compare on the interior-valid outputs).
+  const torch::Tensor kx =
+      torch::tensor({0.f, 0.f, 0.f, 1.f, -1.f, 0.f, 0.f, 0.f, 0.f})
+          .view({1, 1, 3, 3});
+  const torch::Tensor ky =
+      torch::tensor({0.f, 1.f, 0.f, 0.f, -1.f, 0.f, 0.f, 0.f, 0.f})
+          .view({1, 1, 3, 3});
+  const torch::Tensor c0 = m.select(1, 0).unsqueeze(1);  // [1, 1, 2, 3]
+  const torch::Tensor gx =
+      torch::conv2d(c0, kx, {}, 1, 1).slice(3, 1);  // columns 1..2
+  const torch::Tensor gy =
+      torch::conv2d(c0, ky, {}, 1, 1).slice(2, 1);  // rows 1
+  EXPECT_NEAR((gx.abs().sum() + gy.abs().sum()).item<double>(), 11.0, 1e-6);
+}
+
+TEST(LabelLossTest, UnlabelledPixelsContributeNothing) {
+  // labels [1, -1, 0, 0], decoded [0.5, 0.5, 7, -3]: (0.5)^2 + (1.5)^2 over 2.
+  const torch::Tensor labels =
+      torch::tensor({1.f, -1.f, 0.f, 0.f}).view({1, 1, 2, 2});
+  torch::Tensor decoded = torch::tensor({0.5f, 0.5f, 7.f, -3.f})
+                              .view({1, 1, 2, 2})
+                              .requires_grad_(true);
+  const torch::Tensor loss = LabelLoss(decoded, labels);
+  EXPECT_NEAR(loss.item<double>(), 1.25, 1e-6);
+  loss.backward();
+  EXPECT_EQ(decoded.grad().view({-1})[2].item<float>(), 0.f);
+  EXPECT_EQ(decoded.grad().view({-1})[3].item<float>(), 0.f);
+  // Random: changing the decoder output where L = 0 leaves the loss unchanged.
+  torch::manual_seed(5);
+  const torch::Tensor l = torch::randint(-1, 2, {3, 2, 8, 8}).to(torch::kFloat);
+  const torch::Tensor d = torch::randn({3, 2, 8, 8});
+  const torch::Tensor d2 =
+      torch::where(l == 0, d + 100 * torch::randn_like(d), d);
+  EXPECT_EQ(LabelLoss(d, l).item<float>(), LabelLoss(d2, l).item<float>());
+  EXPECT_NE(LabelLoss(d, l).item<float>(), LabelLoss(d + 1, l).item<float>());
+  EXPECT_EQ(LabelLoss(d, torch::zeros_like(l)).item<float>(), 0.f);
+}
+
+TEST(MapNetworksTest, Shapes) {
+  torch::manual_seed(2);
+  MapDecoderR dr(2);
+  EXPECT_EQ(dr(torch::randn({4, 2, 7, 9})).sizes(),
+            (std::vector<int64_t>{4, 3, 7, 9}));
+  MapDecoderS ds(2);
+  EXPECT_EQ(ds(torch::randn({4, 2, 18, 20})).sizes(),
+            (std::vector<int64_t>{4, 2, 10, 12}));
+  MapEncoderR er(MapEncoderROptions{.map_features = 2, .base_width = 8});
+  EXPECT_EQ(er(torch::rand({3, 3, 64, 64})).sizes(),
+            (std::vector<int64_t>{3, 2, 64, 64}));
+  EXPECT_EQ(er(torch::rand({2, 3, 96, 80})).sizes(),
+            (std::vector<int64_t>{2, 2, 96, 80}));
+  // ResNet18's layout: 20 convolutions, 4 stages of 2 BasicBlocks.
+  int convs = 0;
+  for (const auto& m : er->modules(false))
+    convs += m->as<torch::nn::Conv2d>() != nullptr;
+  EXPECT_EQ(convs,
+            20 + 3);  // 17 3x3/7x7 + 3 downsample 1x1, plus the 3-layer head
+  MapDecoderP dp(MapDecoderPOptions{});
+  EXPECT_EQ(dp(torch::randn({5, 2, 10, 10})).sizes(),
+            (std::vector<int64_t>{5, 16}));
+}
+
+TEST(MapAuxiliaryTest, LossesFiniteGradientsOnlyAtPatches) {
+  torch::manual_seed(4);
+  ModelConfig c = SmallConfig();
+  ContextMaps maps(
+      ContextMapsOptions{.features = c.map_features, .init_std = 0.1});
+  maps->AddScene(100, 150);
+  maps->AddScene(90, 110);
+  MapAuxiliary aux(c);
+  std::vector<SceneAuxInputs> in(2);
+  in[0].scene = 0;
+  in[0].image = torch::rand({3, 100, 150});
+  in[0].labels = torch::randint(-1, 2, {2, 100, 150}).to(torch::kFloat);
+  in[0].corners = torch::tensor({{0, 0}, {86, 36}}, torch::kLong);
+  in[1].scene = 1;
+  in[1].image = torch::rand({3, 90, 110});
+  in[1].corners =
+      SampleAuxCorners(90, 110, 64, 2, at::detail::createCPUGenerator(7));
+  const AuxLosses l = aux(*maps, in);
+  for (const torch::Tensor& t : {l.image, l.labels, l.sparsity}) {
+    ASSERT_EQ(t.dim(), 0);
+    EXPECT_TRUE(std::isfinite(t.item<double>()));
+    EXPECT_GT(t.item<double>(), 0.0);
+  }
+  (l.image + l.labels + l.sparsity).backward();
+  for (const auto& p : aux->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_TRUE(torch::isfinite(p.value().grad()).all().item<bool>())
+        << p.key();
+  }
+  // Scene 0 (labels): patch pixels plus the 4-pixel halo MapDecoder_S reads.
+  const torch::Tensor centres0 = torch::tensor({{32.f, 32.f}, {118.f, 68.f}});
+  // (Halo pixels reach the loss only through live ReLUs and labelled outputs,
+  // so some of them may get exactly 0: check inclusion both ways.)
+  const torch::Tensor touched0 = maps->map(0).grad().abs().sum(0) > 0;
+  const torch::Tensor inner0 = PatchMask(100, 150, centres0, 64);
+  const torch::Tensor outer0 =
+      PatchMask(100, 150, centres0, 64, kMapDecoderSHalo);
+  EXPECT_TRUE(torch::equal(touched0 & inner0, inner0));
+  EXPECT_FALSE((touched0 & ~outer0).any().item<bool>());
+  EXPECT_TRUE((touched0 & ~inner0).any().item<bool>());  // the halo is read
+  // Scene 1 (no labels): exactly the patches.
+  const torch::Tensor centres1 = in[1].corners.to(torch::kFloat) + 32;
+  EXPECT_TRUE(torch::equal(maps->map(1).grad().abs().sum(0) > 0,
+                           PatchMask(90, 110, centres1, 64)));
+  // Corners stay inside the map and are reproducible.
+  const torch::Tensor a =
+      SampleAuxCorners(50, 40, 32, 50, at::detail::createCPUGenerator(9));
+  EXPECT_TRUE(torch::equal(
+      a, SampleAuxCorners(50, 40, 32, 50, at::detail::createCPUGenerator(9))));
+  EXPECT_LE(a.select(1, 0).max().item<int64_t>(), 8);
+  EXPECT_LE(a.select(1, 1).max().item<int64_t>(), 18);
+  EXPECT_GE(a.select(1, 0).max().item<int64_t>(), 6);  // the range is used
+  EXPECT_GE(a.min().item<int64_t>(), 0);
+}
+
+TEST(MapAuxiliaryTest, HaloDecodeEqualsFullMapDecode) {
+  torch::manual_seed(8);
+  MapDecoderS ds(2);
+  const torch::Tensor map = torch::randn({2, 40, 50});
+  const torch::Tensor full =
+      ds(torch::constant_pad_nd(map, {4, 4, 4, 4}).unsqueeze(0))[0];
+  const torch::Tensor corners =
+      torch::tensor({{0, 0}, {18, 8}, {45, 35}}, torch::kLong);
+  const torch::Tensor patches =
+      ds(CropPatches(map, corners - kMapDecoderSHalo, 32 + 8));
+  const torch::Tensor want = CropPatches(full, corners, 32);
+  // Equal where the patch lies inside the image.
+  EXPECT_TRUE(torch::allclose(patches[0], want[0], 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(patches[1], want[1], 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(patches[2].slice(1, 0, 5).slice(2, 0, 5),
+                              want[2].slice(1, 0, 5).slice(2, 0, 5), 1e-5,
+                              1e-5));
+}
+
+TEST(MapAuxiliaryTest, NoLabelsTermWhenDisabled) {
+  ModelConfig c = SmallConfig();
+  c.use_labels = false;
+  ContextMaps maps(ContextMapsOptions{});
+  maps->AddScene(70, 70);
+  MapAuxiliary aux(c);
+  SceneAuxInputs s{.scene = 0,
+                   .image = torch::rand({3, 70, 70}),
+                   .labels = torch::ones({2, 70, 70}),
+                   .corners = torch::tensor({{1, 2}}, torch::kLong)};
+  const AuxLosses l = aux(*maps, std::vector<SceneAuxInputs>{s});
+  EXPECT_EQ(l.labels.item<float>(), 0.f);
+  EXPECT_GT(l.image.item<float>(), 0.f);
+}
+
+// Naive PoolHiddenNet: per window, per pair, through the module's own layers.
+torch::Tensor NaivePool(PoolHiddenNet& pool, const torch::Tensor& h,
+                        const torch::Tensor& pos, const torch::Tensor& scale,
+                        const torch::Tensor& sse) {
+  auto children = pool->named_children();
+  auto emb = children["spatial_embedding"]->as<torch::nn::Linear>();
+  auto mlp = std::dynamic_pointer_cast<torch::nn::SequentialImpl>(
+      children["mlp_pre_pool"]);
+  std::vector<torch::Tensor> rows;
+  for (int64_t w = 0; w < sse.size(0); ++w) {
+    const int64_t s = sse[w][0].item<int64_t>(), e = sse[w][1].item<int64_t>();
+    for (int64_t i = s; i < e; ++i) {
+      torch::Tensor best;
+      for (int64_t j = s; j < e; ++j) {
+        const torch::Tensor rel = ((pos[j] - pos[i]) / scale[i]).unsqueeze(0);
+        const torch::Tensor f =
+            mlp->forward(torch::cat({emb->forward(rel), h[j].unsqueeze(0)}, 1));
+        best = best.defined() ? torch::max(best, f) : f;
+      }
+      rows.push_back(best);
+    }
+  }
+  return torch::cat(rows);
+}
+
+TEST(PoolHiddenNetTest, MatchesNaiveLoopEquivariantAndWindowIndependent) {
+  torch::manual_seed(6);
+  PoolHiddenNet pool(PoolHiddenNetOptions{.embedding_dim = 16,
+                                          .hidden_dim = 32,
+                                          .mlp_hidden = 64,
+                                          .bottleneck_dim = 8});
+  const torch::Tensor sse =
+      torch::tensor({0, 3, 3, 4, 4, 8}, torch::kLong).view({3, 2});
+  const torch::Tensor h = torch::randn({8, 32});
+  const torch::Tensor pos = torch::randn({8, 2}) * 50;
+  const torch::Tensor scale =
+      torch::tensor({20.f, 20.f, 20.f, 30.f, 25.f, 25.f, 25.f, 25.f});
+  const torch::Tensor out = pool(h, pos, scale, sse);
+  ASSERT_EQ(out.sizes(), (std::vector<int64_t>{8, 8}));
+  EXPECT_TRUE(
+      torch::allclose(out, NaivePool(pool, h, pos, scale, sse), 1e-5, 1e-5));
+  // Permuting the agents inside window 2 permutes its rows only.
+  const torch::Tensor perm =
+      torch::tensor({0, 1, 2, 3, 6, 4, 7, 5}, torch::kLong);
+  const torch::Tensor out_p =
+      pool(h.index_select(0, perm), pos.index_select(0, perm),
+           scale.index_select(0, perm), sse);
+  EXPECT_TRUE(torch::allclose(out_p, out.index_select(0, perm), 1e-6, 1e-6));
+  // Changing window 2 leaves windows 0 and 1 unchanged.
+  torch::Tensor h2 = h.clone(), pos2 = pos.clone();
+  h2.slice(0, 4) += 3;
+  pos2.slice(0, 4) -= 17;
+  const torch::Tensor out2 = pool(h2, pos2, scale, sse);
+  EXPECT_TRUE(torch::equal(out2.slice(0, 0, 4), out.slice(0, 0, 4)));
+  EXPECT_FALSE(torch::equal(out2.slice(0, 4), out.slice(0, 4)));
+  // A one-agent window pools over itself only.
+  const torch::Tensor single =
+      pool(h.slice(0, 3, 4), pos.slice(0, 3, 4), scale.slice(0, 3, 4),
+           torch::tensor({0, 1}, torch::kLong).view({1, 2}));
+  EXPECT_TRUE(torch::allclose(single, out.slice(0, 3, 4), 1e-6, 1e-6));
+}
+
+TEST(GeneratorTest, ShapesAndFiniteGradientsReachMapOnlyAtUsedPatches) {
+  torch::manual_seed(10);
+  const ModelConfig c = SmallConfig();
+  ContextMaps maps(
+      ContextMapsOptions{.features = c.map_features, .init_std = 0.1});
+  maps->AddScene(60, 80);
+  maps->AddScene(60, 80);
+  TrajectoryGenerator g(c);
+  const TrajectoryBatch batch = MakeBatch({3, 1, 2}, c.obs_len, c.pred_len);
+  ASSERT_TRUE(ValidateBatch(batch, c.obs_len, c.pred_len, true, 2).ok());
+  const torch::Tensor pred = g(batch, maps.get());
+  ASSERT_EQ(pred.sizes(), (std::vector<int64_t>{c.pred_len, 6, 2}));
+  ASSERT_TRUE(torch::isfinite(pred).all().item<bool>());
+  TrajectoryL2Loss(pred, batch.pred_rel, batch.scale).backward();
+  for (const auto& p : g->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_TRUE(torch::isfinite(p.value().grad()).all().item<bool>())
+        << p.key();
+    EXPECT_GT(p.value().grad().abs().sum().item<double>(), 0.0) << p.key();
+  }
+  for (int64_t s = 0; s < 2; ++s) {
+    const torch::Tensor rows = (batch.scene == s).nonzero().select(1, 0);
+    const torch::Tensor centres =
+        batch.obs_abs.index_select(1, rows).reshape({-1, 2});
+    const torch::Tensor touched = maps->map(s).grad().abs().sum(0) > 0;
+    const torch::Tensor mask = PatchMask(60, 80, centres, c.patch_size);
+    // Nothing outside the patches; (nearly) everything inside them (a pixel
+    // whose ReLUs are all inactive may get an exact 0).
+    EXPECT_FALSE((touched & ~mask).any().item<bool>()) << s;
+    EXPECT_GT((touched & mask).sum().item<double>(),
+              0.95 * mask.sum().item<double>())
+        << s;
+  }
+}
+
+TEST(GeneratorTest, NoiseControlsOutputAndAllRowsRun) {
+  torch::manual_seed(11);
+  const TrajectoryBatch batch = MakeBatch({2, 3}, 10, 8);
+  for (const char* row :
+       {"sgan", "sgan-p", "ours", "ours-no-pooling", "ours-no-labels"}) {
+    ModelConfig c = *ModelConfigForRow(row);
+    c.resnet_base_width = 8;
+    ContextMaps maps(ContextMapsOptions{.features = c.map_features});
+    maps->AddScene(60, 80);
+    maps->AddScene(60, 80);
+    TrajectoryGenerator g(c);
+    ContextMapsImpl* m = c.use_maps ? maps.get() : nullptr;
+    const torch::Tensor z = SampleNoise(c, batch);
+    ASSERT_EQ(z.sizes(), (std::vector<int64_t>{2, 8}))
+        << row;  // global: one per window
+    const torch::Tensor a = g(batch, m, z), b = g(batch, m, z);
+    EXPECT_TRUE(torch::equal(a, b)) << row;
+    EXPECT_FALSE(torch::equal(a, g(batch, m, z + 1))) << row;
+  }
+  ModelConfig per_agent = SmallConfig();
+  per_agent.noise_mix = NoiseMix::kPerAgent;
+  EXPECT_EQ(SampleNoise(per_agent, batch).sizes(),
+            (std::vector<int64_t>{5, 8}));
+  per_agent.noise_dim = 0;
+  EXPECT_FALSE(SampleNoise(per_agent, batch).defined());
+}
+
+TEST(GeneratorTest, SingleAgentBatch) {
+  torch::manual_seed(12);
+  const ModelConfig c = SmallConfig();
+  ContextMaps maps(ContextMapsOptions{});
+  maps->AddScene(60, 80);
+  TrajectoryGenerator g(c);
+  TrajectoryDiscriminator d(c);
+  const TrajectoryBatch batch = MakeBatch({1}, c.obs_len, c.pred_len, 1);
+  const torch::Tensor pred = g(batch, maps.get());
+  ASSERT_EQ(pred.sizes(), (std::vector<int64_t>{c.pred_len, 1, 2}));
+  const torch::Tensor logits =
+      d(FullFakeAbs(batch, pred), FullFakeRel(batch, pred), batch, maps.get());
+  ASSERT_EQ(logits.sizes(), (std::vector<int64_t>{1}));
+  (GeneratorAdversarialLoss(logits) +
+   TrajectoryL2Loss(pred, batch.pred_rel, batch.scale))
+      .backward();
+  EXPECT_TRUE(torch::isfinite(maps->map(0).grad()).all().item<bool>());
+}
+
+TEST(GeneratorTest, PermutingAgentsOfAWindowPermutesPredictions) {
+  torch::manual_seed(13);
+  const ModelConfig c = SmallConfig();
+  ContextMaps maps(ContextMapsOptions{});
+  maps->AddScene(60, 80);
+  maps->AddScene(60, 80);
+  TrajectoryGenerator g(c);
+  TrajectoryBatch batch = MakeBatch({3, 2}, c.obs_len, c.pred_len);
+  const torch::Tensor z = SampleNoise(c, batch);
+  const torch::Tensor out = g(batch, maps.get(), z);
+  const torch::Tensor perm = torch::tensor({2, 0, 1, 4, 3}, torch::kLong);
+  TrajectoryBatch p = batch;
+  p.obs_abs = batch.obs_abs.index_select(1, perm);
+  p.obs_rel = batch.obs_rel.index_select(1, perm);
+  p.scene = batch.scene.index_select(0, perm);
+  p.scale = batch.scale.index_select(0, perm);
+  EXPECT_TRUE(torch::allclose(g(p, maps.get(), z), out.index_select(1, perm),
+                              1e-5, 1e-5));
+}
+
+TEST(DiscriminatorTest, ShapesLinearLogitsAndNoMapGradient) {
+  torch::manual_seed(14);
+  const ModelConfig c = SmallConfig();
+  ContextMaps maps(ContextMapsOptions{});
+  maps->AddScene(60, 80);
+  maps->AddScene(60, 80);
+  TrajectoryDiscriminator d(c);
+  const TrajectoryBatch batch = MakeBatch({4, 1, 3, 2}, c.obs_len, c.pred_len);
+  const torch::Tensor real =
+      d(FullRealAbs(batch), FullRealRel(batch), batch, maps.get());
+  ASSERT_EQ(real.sizes(), (std::vector<int64_t>{10}));
+  // A linear last layer: logits of both signs are possible (SGAN's ReLU bug).
+  const torch::Tensor shifted =
+      d(FullRealAbs(batch), FullRealRel(batch) * 5, batch, maps.get());
+  EXPECT_LT(torch::min(real.min(), shifted.min()).item<float>(), 0.f);
+  DiscriminatorLoss(real, shifted).backward();
+  EXPECT_FALSE(maps->map(0).grad().defined());
+  EXPECT_FALSE(maps->map(1).grad().defined());
+  for (const auto& p : d->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_TRUE(torch::isfinite(p.value().grad()).all().item<bool>())
+        << p.key();
+  }
+}
+
+TEST(LossesTest, AdversarialAndTrajectoryValues) {
+  const torch::Tensor logits = torch::tensor({0.f, 2.f});
+  // BCE(x, y) = log(1 + e^x) - x y.
+  const double l0 = std::log(2.0), l2 = std::log(1 + std::exp(2.0));
+  EXPECT_NEAR(GeneratorAdversarialLoss(logits).item<double>(),
+              (l0 + l2 - 2.0) / 2, 1e-6);
+  const double real = (l0 + l2 - 0.9 * 2) / 2, fake = (l0 + l2) / 2;
+  EXPECT_NEAR(DiscriminatorLoss(logits, logits).item<double>(), real + fake,
+              1e-6);
+
+  // Two agents, P = 2: errors (3, 4) at one step for agent 0, 0 for agent 1.
+  torch::Tensor gt = torch::zeros({2, 2, 2});
+  torch::Tensor pred = gt.clone();
+  pred[1][0][0] = 3;
+  pred[1][0][1] = 4;
+  const torch::Tensor scale = torch::tensor({5.f, 10.f});
+  EXPECT_NEAR(TrajectoryL2Loss(pred, gt, scale).item<double>(), 25.0 / 2, 1e-6);
+  EXPECT_NEAR(TrajectoryL2Loss(pred, gt, scale, false).item<double>(), 1.0 / 2,
+              1e-6);
+}
+
+TEST(LossesTest, VarietyTakesMinimumPerWindow) {
+  torch::manual_seed(15);
+  const torch::Tensor sse =
+      torch::tensor({0, 2, 2, 3}, torch::kLong).view({2, 2});
+  const torch::Tensor gt = torch::randn({8, 3, 2});
+  const torch::Tensor scale = torch::ones({3});
+  const torch::Tensor pred1 = gt + torch::randn_like(gt);
+  EXPECT_NEAR(VarietyL2Loss(pred1.unsqueeze(0), gt, scale, sse).item<double>(),
+              TrajectoryL2Loss(pred1, gt, scale).item<double>(), 1e-5);
+  // Sample 0 perfect for window 0, sample 1 perfect for window 1.
+  torch::Tensor k = torch::stack({gt.clone(), gt.clone()});
+  k[0].select(1, 2) += 1;  // window 1 wrong in sample 0
+  k[1].select(1, 0) += 1;  // window 0 wrong in sample 1
+  EXPECT_NEAR(VarietyL2Loss(k, gt, scale, sse).item<double>(), 0.0, 1e-6);
+  // Per window: the min is joint over the window's agents.
+  torch::Tensor j = torch::stack({gt.clone(), gt.clone()});
+  j[0].select(1, 0) += 1;  // agent 0 wrong in sample 0
+  j[1].select(1, 1) += 1;  // agent 1 wrong in sample 1
+  EXPECT_NEAR(VarietyL2Loss(j, gt, scale, sse).item<double>(), 16.0 / 3, 1e-5);
+  EXPECT_NEAR(VarietyL2Loss(j, gt, scale, sse, true, /*per_window=*/false)
+                  .item<double>(),
+              0.0, 1e-6);
+}
+
+TEST(LossesTest, TotalGeneratorLossFollowsFlags) {
+  AuxLosses aux{torch::tensor(2.f), torch::tensor(3.f), torch::tensor(4.f)};
+  const torch::Tensor score = torch::tensor(5.f), traj = torch::tensor(6.f);
+  ModelConfig c;
+  EXPECT_NEAR(TotalGeneratorLoss(c, aux, score, traj).total.item<double>(),
+              0.05 * 2 + 0.05 * 3 + 0.5 * 4 + 5 + 0.1 * 6, 1e-6);
+  c.use_labels = false;
+  GeneratorLossTerms t = TotalGeneratorLoss(c, aux, score, traj);
+  EXPECT_EQ(t.labels.item<float>(), 0.f);
+  EXPECT_NEAR(t.total.item<double>(), 0.05 * 2 + 0.5 * 4 + 5 + 0.1 * 6, 1e-6);
+  c.use_maps = false;
+  t = TotalGeneratorLoss(c, AuxLosses{}, score, traj);
+  EXPECT_NEAR(t.total.item<double>(), 5 + 0.1 * 6, 1e-6);
+}
+
+TEST(RelativeToAbsoluteTest, CumulativeSum) {
+  const torch::Tensor rel =
+      torch::tensor({1.f, 2.f, 3.f, 4.f, 5.f, 6.f}).view({3, 1, 2});
+  const torch::Tensor abs =
+      RelativeToAbsolute(rel, torch::tensor({{10.f, 20.f}}));
+  EXPECT_TRUE(torch::equal(
+      abs,
+      torch::tensor({11.f, 22.f, 14.f, 26.f, 19.f, 32.f}).view({3, 1, 2})));
+}
+
+TEST(ValidateBatchTest, NamesTheBadField) {
+  TrajectoryBatch b = MakeBatch({2, 1}, 10, 8);
+  EXPECT_TRUE(ValidateBatch(b, 10, 8, true, 2).ok());
+  TrajectoryBatch bad = b;
+  bad.scale = torch::ones({2});
+  EXPECT_NE(ValidateBatch(bad, 10, 8, true).message().find("scale"),
+            std::string::npos);
+  bad = b;
+  bad.seq_start_end = torch::tensor({0, 1, 2, 3}, torch::kLong).view({2, 2});
+  EXPECT_NE(ValidateBatch(bad, 10, 8, true).message().find("seq_start_end"),
+            std::string::npos);
+  bad = b;
+  bad.scene = torch::tensor({0, 0, 5}, torch::kLong);
+  EXPECT_NE(ValidateBatch(bad, 10, 8, true, 2).message().find("scene"),
+            std::string::npos);
+  bad = b;
+  bad.pred_rel = torch::Tensor();
+  EXPECT_FALSE(ValidateBatch(bad, 10, 8, true).ok());
+  EXPECT_TRUE(
+      ValidateBatch(bad, 10, 8, false).ok());  // inference: future optional
+}
+
+}  // namespace
+}  // namespace dcm::predictor

@@ -1,0 +1,339 @@
+#include "predictor/sgan.h"
+
+#include <tuple>
+#include <utility>
+
+namespace dcm::predictor {
+namespace {
+
+namespace nn = torch::nn;
+
+// SGAN's make_mlp without batch norm/dropout: Linear + ReLU for every layer,
+// except that the last ReLU is dropped when `last_linear` (the discriminator's
+// logit, gotcha G1).
+nn::Sequential MakeMlp(const std::vector<int64_t>& dims, bool last_linear) {
+  nn::Sequential seq;
+  for (size_t k = 0; k + 1 < dims.size(); ++k) {
+    seq->push_back(nn::Linear(dims[k], dims[k + 1]));
+    if (!(last_linear && k + 2 == dims.size())) seq->push_back(nn::ReLU());
+  }
+  return seq;
+}
+
+// SGAN's init_weights: kaiming_normal_ (fan_in, ReLU gain) on every Linear
+// weight; biases, convolutions and LSTMs keep the LibTorch defaults.
+void KaimingInitLinears(nn::Module& module) {
+  torch::NoGradGuard no_grad;
+  for (const auto& m : module.modules(/*include_self=*/false)) {
+    if (auto* linear = m->as<nn::Linear>()) {
+      nn::init::kaiming_normal_(linear->weight);
+    }
+  }
+}
+
+// [B] window index of every agent.
+torch::Tensor WindowOfAgent(const torch::Tensor& seq_start_end) {
+  const torch::Tensor n =
+      seq_start_end.select(1, 1) - seq_start_end.select(1, 0);
+  return torch::arange(seq_start_end.size(0), torch::kLong)
+      .repeat_interleave(n);
+}
+
+// [1, B, 1] view of scale for broadcasting over [T, B, 2].
+torch::Tensor ScaleView(const torch::Tensor& scale) {
+  return scale.to(torch::kFloat).view({1, -1, 1});
+}
+
+}  // namespace
+
+torch::Tensor RelativeToAbsolute(const torch::Tensor& rel,
+                                 const torch::Tensor& start) {
+  TORCH_CHECK(rel.dim() == 3 && rel.size(2) == 2,
+              "RelativeToAbsolute: rel must be [T, B, 2]");
+  TORCH_CHECK(start.dim() == 2 && start.size(0) == rel.size(1),
+              "RelativeToAbsolute: start must be [B, 2]");
+  return torch::cumsum(rel, 0) + start.unsqueeze(0);
+}
+
+torch::Tensor SampleNoise(const ModelConfig& config,
+                          const TrajectoryBatch& batch,
+                          c10::optional<at::Generator> generator) {
+  if (config.noise_dim == 0) return {};
+  const int64_t rows = config.noise_mix == NoiseMix::kGlobal
+                           ? batch.num_windows()
+                           : batch.num_agents();
+  const std::vector<int64_t> shape = {rows, config.noise_dim};
+  if (config.noise_type == NoiseType::kGaussian) {
+    return torch::randn(shape, generator, torch::kFloat);
+  }
+  return torch::rand(shape, generator, torch::kFloat) * 2.0 - 1.0;
+}
+
+// ---------------------------------------------------------------------------
+MapDecoderPImpl::MapDecoderPImpl(MapDecoderPOptions options)
+    : options_(std::move(options)) {
+  TORCH_CHECK(!options_.channels.empty(),
+              "MapDecoderP: channels must not be empty");
+  // A 1x1 convolution is a Linear over the channel axis applied at every
+  // pixel; as a Linear on [N, p, p, C] it runs ~10x faster on CPU than
+  // mkldnn's convolution for these few channels (docs/model.md).
+  nn::Sequential convs;
+  int64_t in = options_.map_features;
+  for (int64_t out : options_.channels) {
+    convs->push_back(nn::Linear(in, out));
+    convs->push_back(nn::ReLU());
+    in = out;
+  }
+  convs_ = register_module("convs", convs);
+  out_ = register_module(
+      "out", nn::Linear(in * options_.patch_size * options_.patch_size,
+                        options_.embedding_dim));
+}
+
+void MapDecoderPImpl::ZeroPixelwiseBiases() {
+  torch::NoGradGuard no_grad;
+  for (const auto& m : convs_->modules(/*include_self=*/false)) {
+    if (auto* linear = m->as<nn::Linear>()) nn::init::zeros_(linear->bias);
+  }
+}
+
+torch::Tensor MapDecoderPImpl::forward(const torch::Tensor& patches) {
+  TORCH_CHECK(patches.dim() == 4 && patches.size(1) == options_.map_features &&
+                  patches.size(2) == options_.patch_size &&
+                  patches.size(3) == options_.patch_size,
+              "MapDecoderP: expected [N, ", options_.map_features, ", ",
+              options_.patch_size, ", ", options_.patch_size, "] patches");
+  return out_(convs_->forward(patches.permute({0, 2, 3, 1})).flatten(1));
+}
+
+// ---------------------------------------------------------------------------
+PoolHiddenNetImpl::PoolHiddenNetImpl(PoolHiddenNetOptions options)
+    : options_(options) {
+  spatial_embedding_ = register_module("spatial_embedding",
+                                       nn::Linear(2, options_.embedding_dim));
+  mlp_ = register_module("mlp_pre_pool",
+                         MakeMlp({options_.embedding_dim + options_.hidden_dim,
+                                  options_.mlp_hidden, options_.bottleneck_dim},
+                                 /*last_linear=*/false));
+}
+
+torch::Tensor PoolHiddenNetImpl::forward(const torch::Tensor& hidden,
+                                         const torch::Tensor& positions,
+                                         const torch::Tensor& scale,
+                                         const torch::Tensor& seq_start_end) {
+  const int64_t b = hidden.size(0);
+  TORCH_CHECK(hidden.dim() == 2 && hidden.size(1) == options_.hidden_dim,
+              "PoolHiddenNet: hidden must be [B, ", options_.hidden_dim, "]");
+  TORCH_CHECK(
+      positions.dim() == 2 && positions.size(0) == b && scale.size(0) == b,
+      "PoolHiddenNet: positions [B, 2] and scale [B] expected");
+  // Ragged n x n grid per window: pair k = (i, j), grouped by i; for agent i
+  // of window w, j runs over [start_w, end_w).
+  const torch::Tensor starts = seq_start_end.select(1, 0);
+  const torch::Tensor sizes = seq_start_end.select(1, 1) - starts;
+  const torch::Tensor window = WindowOfAgent(seq_start_end);  // [B]
+  TORCH_CHECK(window.size(0) == b,
+              "PoolHiddenNet: seq_start_end does not cover B agents");
+  const torch::Tensor n_i = sizes.index_select(0, window);       // [B]
+  const torch::Tensor start_i = starts.index_select(0, window);  // [B]
+  const torch::Tensor i_idx =
+      torch::arange(b, torch::kLong).repeat_interleave(n_i);
+  const torch::Tensor first_pair = torch::cumsum(n_i, 0) - n_i;  // [B]
+  const torch::Tensor j_idx = start_i.index_select(0, i_idx) +
+                              (torch::arange(i_idx.size(0), torch::kLong) -
+                               first_pair.index_select(0, i_idx));
+  const torch::Tensor rel =
+      (positions.index_select(0, j_idx) - positions.index_select(0, i_idx)) /
+      scale.index_select(0, i_idx).unsqueeze(1);
+  const torch::Tensor feat = mlp_->forward(
+      torch::cat({spatial_embedding_(rel), hidden.index_select(0, j_idx)}, 1));
+  const int64_t p = options_.bottleneck_dim;
+  return torch::zeros({b, p}, feat.options())
+      .scatter_reduce(0, i_idx.unsqueeze(1).expand({-1, p}), feat, "amax",
+                      /*include_self=*/false);
+}
+
+// ---------------------------------------------------------------------------
+TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
+    : config_(config) {
+  const ModelConfig& c = config_;
+  enc_embedding_ =
+      register_module("enc_embedding", nn::Linear(2, c.embedding_dim));
+  int64_t enc_in = c.embedding_dim;
+  if (c.use_maps) {
+    map_decoder_ = register_module(
+        "map_decoder",
+        MapDecoderP(MapDecoderPOptions{.map_features = c.map_features,
+                                       .patch_size = c.patch_size,
+                                       .channels = {7, 5, 10},
+                                       .embedding_dim = c.map_embedding_dim}));
+    enc_in += c.map_embedding_dim;
+  }
+  encoder_ = register_module(
+      "encoder", nn::LSTM(nn::LSTMOptions(enc_in, c.encoder_hidden)));
+  int64_t ctx_in = c.encoder_hidden;
+  if (c.use_pooling) {
+    pool_ = register_module("pool", PoolHiddenNet(PoolHiddenNetOptions{
+                                        .embedding_dim = c.embedding_dim,
+                                        .hidden_dim = c.encoder_hidden,
+                                        .mlp_hidden = c.pool_hidden,
+                                        .bottleneck_dim = c.bottleneck_dim}));
+    ctx_in += c.bottleneck_dim;
+  }
+  context_mlp_ = register_module(
+      "context_mlp",
+      MakeMlp({ctx_in, c.mlp_dim, c.decoder_hidden - c.noise_dim},
+              /*last_linear=*/false));
+  dec_embedding_ =
+      register_module("dec_embedding", nn::Linear(2, c.embedding_dim));
+  decoder_ = register_module(
+      "decoder",
+      nn::LSTMCell(nn::LSTMCellOptions(c.embedding_dim, c.decoder_hidden)));
+  hidden2pos_ = register_module("hidden2pos", nn::Linear(c.decoder_hidden, 2));
+  KaimingInitLinears(*this);
+  if (map_decoder_) map_decoder_->ZeroPixelwiseBiases();
+}
+
+torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
+                                               ContextMapsImpl* maps,
+                                               torch::Tensor noise) {
+  const ModelConfig& c = config_;
+  const int64_t o = batch.obs_rel.size(0);
+  const int64_t b = batch.obs_rel.size(1);
+  TORCH_CHECK(o == c.obs_len, "TrajectoryGenerator: obs_rel has ", o,
+              " steps, config obs_len ", c.obs_len);
+  const torch::Tensor scale = ScaleView(batch.scale);  // [1, B, 1]
+  const torch::Tensor rel = batch.obs_rel / scale;     // [O, B, 2]
+  torch::Tensor enc_in = enc_embedding_(rel);          // [O, B, E]
+  if (c.use_maps) {
+    TORCH_CHECK(maps != nullptr,
+                "TrajectoryGenerator: use_maps needs the ContextMaps");
+    const torch::Tensor patches =
+        maps->Select(batch.scene.repeat({o}), batch.obs_abs.reshape({o * b, 2}),
+                     c.patch_size);
+    const torch::Tensor e_m =
+        map_decoder_(patches).view({o, b, c.map_embedding_dim});
+    enc_in = torch::cat({enc_in, e_m}, 2);
+  }
+  // Final hidden state [1, B, H] -> [B, H] with select (never squeeze: B may be
+  // 1).
+  const torch::Tensor h_enc =
+      std::get<0>(std::get<1>(encoder_->forward(enc_in))).select(0, 0);
+  torch::Tensor ctx_in = h_enc;
+  if (c.use_pooling) {
+    ctx_in = torch::cat(
+        {h_enc, pool_(h_enc, batch.obs_abs.select(0, o - 1),
+                      batch.scale.to(torch::kFloat), batch.seq_start_end)},
+        1);
+  }
+  torch::Tensor h = context_mlp_->forward(ctx_in);  // [B, H_dec - z]
+  if (c.noise_dim > 0) {
+    if (!noise.defined()) noise = SampleNoise(c, batch);
+    const int64_t rows =
+        c.noise_mix == NoiseMix::kGlobal ? batch.num_windows() : b;
+    TORCH_CHECK(noise.dim() == 2 && noise.size(0) == rows &&
+                    noise.size(1) == c.noise_dim,
+                "TrajectoryGenerator: noise must be [", rows, ", ", c.noise_dim,
+                "]");
+    torch::Tensor z = noise.to(torch::kFloat);
+    if (c.noise_mix == NoiseMix::kGlobal)
+      z = z.index_select(0, WindowOfAgent(batch.seq_start_end));
+    h = torch::cat({h, z}, 1);
+  }
+  torch::Tensor cell = torch::zeros_like(h);
+  torch::Tensor input = dec_embedding_(rel.select(0, o - 1));
+  std::vector<torch::Tensor> out;
+  out.reserve(c.pred_len);
+  for (int k = 0; k < c.pred_len; ++k) {
+    std::tie(h, cell) = decoder_->forward(input, std::make_tuple(h, cell));
+    const torch::Tensor step = hidden2pos_(h);  // [B, 2] normalised
+    out.push_back(step);
+    input = dec_embedding_(step);
+  }
+  return torch::stack(out) * scale;  // [P, B, 2] pixels
+}
+
+// ---------------------------------------------------------------------------
+TrajectoryDiscriminatorImpl::TrajectoryDiscriminatorImpl(
+    const ModelConfig& config)
+    : config_(config) {
+  const ModelConfig& c = config_;
+  embedding_ =
+      register_module("embedding", nn::Linear(2, c.disc_embedding_dim));
+  int64_t enc_in = c.disc_embedding_dim;
+  if (c.use_maps) {
+    map_decoder_ = register_module(
+        "map_decoder",
+        MapDecoderP(MapDecoderPOptions{.map_features = c.map_features,
+                                       .patch_size = c.patch_size,
+                                       .channels = {7, 5, 10},
+                                       .embedding_dim = c.map_embedding_dim}));
+    enc_in += c.map_embedding_dim;
+  }
+  encoder_ = register_module("encoder",
+                             nn::LSTM(nn::LSTMOptions(enc_in, c.disc_hidden)));
+  if (c.disc_pooling) {
+    pool_ = register_module("pool", PoolHiddenNet(PoolHiddenNetOptions{
+                                        .embedding_dim = c.disc_embedding_dim,
+                                        .hidden_dim = c.disc_hidden,
+                                        .mlp_hidden = c.pool_hidden,
+                                        .bottleneck_dim = c.disc_hidden}));
+  }
+  classifier_ = register_module(
+      "classifier",
+      MakeMlp({c.disc_hidden, c.disc_mlp_dim, 1}, /*last_linear=*/true));
+  KaimingInitLinears(*this);
+  if (map_decoder_) map_decoder_->ZeroPixelwiseBiases();
+}
+
+torch::Tensor TrajectoryDiscriminatorImpl::forward(
+    const torch::Tensor& traj_abs, const torch::Tensor& traj_rel,
+    const TrajectoryBatch& batch, ContextMapsImpl* maps) {
+  const ModelConfig& c = config_;
+  TORCH_CHECK(
+      traj_abs.dim() == 3 && traj_abs.sizes() == traj_rel.sizes() &&
+          traj_abs.size(2) == 2,
+      "TrajectoryDiscriminator: traj_abs and traj_rel must both be [T, B, 2]");
+  const int64_t t = traj_rel.size(0);
+  const int64_t b = traj_rel.size(1);
+  torch::Tensor enc_in = embedding_(traj_rel / ScaleView(batch.scale));
+  if (c.use_maps) {
+    TORCH_CHECK(maps != nullptr,
+                "TrajectoryDiscriminator: use_maps needs the ContextMaps");
+    // Read-only view: the maps enter detached, D's loss never changes them.
+    const torch::Tensor patches = maps->Select(
+        batch.scene.repeat({t}), traj_abs.reshape({t * b, 2}), c.patch_size,
+        /*detach=*/true);
+    enc_in = torch::cat(
+        {enc_in, map_decoder_(patches).view({t, b, c.map_embedding_dim})}, 2);
+  }
+  torch::Tensor h = std::get<0>(std::get<1>(encoder_->forward(enc_in)))
+                        .select(0, 0);  // [B, H]
+  if (c.disc_pooling) {
+    h = pool_(h, traj_abs.select(0, 0), batch.scale.to(torch::kFloat),
+              batch.seq_start_end);
+  }
+  return classifier_->forward(h).reshape({b});
+}
+
+// ---------------------------------------------------------------------------
+torch::Tensor FullRealAbs(const TrajectoryBatch& batch) {
+  return torch::cat({batch.obs_abs, batch.pred_abs}, 0);
+}
+torch::Tensor FullRealRel(const TrajectoryBatch& batch) {
+  return torch::cat({batch.obs_rel, batch.pred_rel}, 0);
+}
+torch::Tensor FullFakeRel(const TrajectoryBatch& batch,
+                          const torch::Tensor& pred_rel) {
+  return torch::cat({batch.obs_rel, pred_rel}, 0);
+}
+torch::Tensor FullFakeAbs(const TrajectoryBatch& batch,
+                          const torch::Tensor& pred_rel) {
+  const int64_t o = batch.obs_abs.size(0);
+  return torch::cat(
+      {batch.obs_abs,
+       RelativeToAbsolute(pred_rel, batch.obs_abs.select(0, o - 1))},
+      0);
+}
+
+}  // namespace dcm::predictor

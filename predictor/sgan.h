@@ -1,0 +1,166 @@
+// Social GAN (Gupta et al. 2018) with Deep Context Maps inputs: the
+// generator, the discriminator and their building blocks. Follows
+// /work/shared/docs/SGAN_REFERENCE.md with the released sgan-p sizes, minus
+// the known bugs (docs/model.md lists them). CPU only, no batch norm.
+//
+// Shapes: O = obs_len, P = pred_len, T = O + P, B = agents, S = windows,
+// F = map_features, p = patch_size. Positions are pixels; the networks see
+// displacements divided by the agent's `scale` (TrajectoryBatch).
+#ifndef DCM_PREDICTOR_SGAN_H_
+#define DCM_PREDICTOR_SGAN_H_
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "predictor/context_maps.h"
+#include "predictor/model_config.h"
+
+namespace dcm::predictor {
+
+// Returns absolute positions [T, B, 2] = start [B, 2] + cumsum_t rel [T, B, 2].
+torch::Tensor RelativeToAbsolute(const torch::Tensor& rel,
+                                 const torch::Tensor& start);
+
+// Draws the generator noise for `batch`: [S, noise_dim] for NoiseMix::kGlobal,
+// [B, noise_dim] for kPerAgent, from N(0,1) or U(-1,1). Without a generator
+// the global torch generator is used. Undefined tensor when noise_dim == 0.
+torch::Tensor SampleNoise(
+    const ModelConfig& config, const TrajectoryBatch& batch,
+    c10::optional<at::Generator> generator = c10::nullopt);
+
+struct MapDecoderPOptions {
+  int64_t map_features = 2;
+  int64_t patch_size = 10;
+  // Output channels of the pixelwise (1x1) ReLU convolutions (paper: 7,5,10).
+  std::vector<int64_t> channels = {7, 5, 10};
+  // Size of the embedding e_m.
+  int64_t embedding_dim = 16;
+};
+
+// MapDecoder_P: patch C [N, F, p, p] -> e_m [N, embedding_dim]. Pixelwise
+// (1x1) convs F->7->5->10 with ReLU (implemented as Linears over the channel
+// axis: the same operator, faster), flattened (keeps where in the patch a
+// feature is), then a Linear(10 p^2 -> embedding_dim) without activation.
+class MapDecoderPImpl : public torch::nn::Module {
+ public:
+  explicit MapDecoderPImpl(MapDecoderPOptions options);
+  // [N, F, p, p] -> [N, embedding_dim].
+  torch::Tensor forward(const torch::Tensor& patches);
+  // Sets the pixelwise layers' biases to 0 (done by G and D after their
+  // Kaiming init): with small map values (std 0.1) a random bias would leave
+  // about half the units dead at every pixel from the start.
+  void ZeroPixelwiseBiases();
+
+ private:
+  MapDecoderPOptions options_;
+  torch::nn::Sequential convs_{nullptr};
+  torch::nn::Linear out_{nullptr};
+};
+TORCH_MODULE(MapDecoderP);
+
+struct PoolHiddenNetOptions {
+  int64_t embedding_dim = 16;
+  int64_t hidden_dim = 32;     // size of the hidden states pooled
+  int64_t mlp_hidden = 512;    // SGAN hard-codes 512
+  int64_t bottleneck_dim = 8;  // output size
+};
+
+// SGAN's PoolHiddenNet, vectorised: for every ordered pair (i, j) of agents
+// of the same window (j = i included), feat_ij = MLP([Emb((pos_j - pos_i) /
+// scale_i), h_j]) with ReLU after both layers, pool_i = max_j feat_ij. One
+// batched MLP over all pairs (ragged per window; no padding), then one
+// scatter-max. Windows never see each other.
+class PoolHiddenNetImpl : public torch::nn::Module {
+ public:
+  explicit PoolHiddenNetImpl(PoolHiddenNetOptions options);
+  // hidden [B, H], positions [B, 2] pixels, scale [B], seq_start_end [S, 2]
+  // -> [B, bottleneck_dim].
+  torch::Tensor forward(const torch::Tensor& hidden,
+                        const torch::Tensor& positions,
+                        const torch::Tensor& scale,
+                        const torch::Tensor& seq_start_end);
+
+ private:
+  PoolHiddenNetOptions options_;
+  torch::nn::Linear spatial_embedding_{nullptr};
+  torch::nn::Sequential mlp_{nullptr};
+};
+TORCH_MODULE(PoolHiddenNet);
+
+// The generator G (options: the ModelConfig). Encoder input at every observed
+// step t: concat(Linear(obs_rel_t / scale), MapDecoder_P(PatchSelection(
+// M_scene, obs_abs_t))) (the map part only with use_maps), one LSTM; pooling
+// once on the final hidden state at the last observed position
+// (use_pooling); context MLP [H_enc (+P), mlp, H_dec - noise] with ReLUs;
+// h0 = [ctx, z], c0 = 0; autoregressive decoder (LSTM cell + Linear(H_dec,
+// 2)) fed with its own outputs, starting from the last observed
+// displacement. Outputs are multiplied by scale (pixels).
+class TrajectoryGeneratorImpl : public torch::nn::Module {
+ public:
+  explicit TrajectoryGeneratorImpl(const ModelConfig& config);
+
+  // batch: obs_abs, obs_rel, scene, scale, seq_start_end are read (pred_* are
+  // not). maps: required iff config.use_maps (nullptr otherwise; throws
+  // c10::Error if null when needed). noise: [S, noise_dim] (kGlobal) or
+  // [B, noise_dim] (kPerAgent); undefined -> SampleNoise from the global
+  // generator. Returns pred_rel [P, B, 2] in pixels.
+  torch::Tensor forward(const TrajectoryBatch& batch, ContextMapsImpl* maps,
+                        torch::Tensor noise = {});
+
+  const ModelConfig& config() const { return config_; }
+
+ private:
+  ModelConfig config_;
+  torch::nn::Linear enc_embedding_{nullptr};
+  MapDecoderP map_decoder_{nullptr};
+  torch::nn::LSTM encoder_{nullptr};
+  PoolHiddenNet pool_{nullptr};
+  torch::nn::Sequential context_mlp_{nullptr};
+  torch::nn::Linear dec_embedding_{nullptr};
+  torch::nn::LSTMCell decoder_{nullptr};
+  torch::nn::Linear hidden2pos_{nullptr};
+};
+TORCH_MODULE(TrajectoryGenerator);
+
+// The discriminator D (options: the ModelConfig). Encoder over the full
+// sequence: input per step concat(Linear(traj_rel_t / scale),
+// MapDecoder_P'(patch at traj_abs_t)) with its OWN MapDecoder_P instance
+// (docs/model.md says why) reading the maps DETACHED; LSTM(hidden 48);
+// optional PoolHiddenNet at the first position (disc_pooling); classifier
+// Linear(h, mlp) + ReLU + Linear(mlp, 1), linear logit (no final ReLU).
+class TrajectoryDiscriminatorImpl : public torch::nn::Module {
+ public:
+  explicit TrajectoryDiscriminatorImpl(const ModelConfig& config);
+
+  // traj_abs, traj_rel: [T, B, 2] pixels (observed then real or predicted;
+  // rel_0 = 0). batch: scene, scale, seq_start_end are read. maps: required
+  // iff use_maps; never receives gradient from D. Returns logits [B].
+  torch::Tensor forward(const torch::Tensor& traj_abs,
+                        const torch::Tensor& traj_rel,
+                        const TrajectoryBatch& batch, ContextMapsImpl* maps);
+
+ private:
+  ModelConfig config_;
+  torch::nn::Linear embedding_{nullptr};
+  MapDecoderP map_decoder_{nullptr};
+  torch::nn::LSTM encoder_{nullptr};
+  PoolHiddenNet pool_{nullptr};
+  torch::nn::Sequential classifier_{nullptr};
+};
+TORCH_MODULE(TrajectoryDiscriminator);
+
+// Helpers for the trainer: the full sequences the discriminator reads.
+// Real: cat(obs, pred) of the batch. Fake: cat(obs_rel, pred_rel) and its
+// absolute positions from obs_abs[0]. Both [T, B, 2].
+torch::Tensor FullRealAbs(const TrajectoryBatch& batch);
+torch::Tensor FullRealRel(const TrajectoryBatch& batch);
+torch::Tensor FullFakeRel(const TrajectoryBatch& batch,
+                          const torch::Tensor& pred_rel);
+torch::Tensor FullFakeAbs(const TrajectoryBatch& batch,
+                          const torch::Tensor& pred_rel);
+
+}  // namespace dcm::predictor
+
+#endif  // DCM_PREDICTOR_SGAN_H_
