@@ -8,23 +8,46 @@ add_library(dcm_trainer
   commands.cc
   dataset.cc
   evaluate.cc
+  experiment.cc
+  plots.cc
+  publish.cc
   readers.cc
   render_data.cc
   scene_spec.cc
   summary.cc
+  train.cc
+  training_data.cc
   windows.cc
 )
 add_library(dcm::trainer ALIAS dcm_trainer)
 target_include_directories(dcm_trainer PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(dcm_trainer PUBLIC dcm::common dcm::maps dcm::predictor dcm::synth dcm::opencv nlohmann_json::nlohmann_json
+target_link_libraries(dcm_trainer PUBLIC dcm::common dcm::maps dcm::predictor dcm::store dcm::synth dcm::opencv nlohmann_json::nlohmann_json
   absl::str_format spdlog::spdlog)
 dcm_target_warnings(dcm_trainer)
+
+# The commit recorded in checkpoint manifests (as of configure time).
+execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD
+  OUTPUT_VARIABLE DCM_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} status --porcelain --untracked-files=no
+  OUTPUT_VARIABLE DCM_GIT_DIRTY OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT DCM_GIT_COMMIT)
+  set(DCM_GIT_COMMIT "unknown")
+elseif(DCM_GIT_DIRTY)
+  string(APPEND DCM_GIT_COMMIT "-dirty")
+endif()
+set_source_files_properties(publish.cc PROPERTIES
+  COMPILE_DEFINITIONS "DCM_SOURCE_COMMIT=\"${DCM_GIT_COMMIT}\"")
 
 add_executable(dcm-train trainer_main.cc)
 target_link_libraries(dcm-train PRIVATE dcm::trainer CLI11::CLI11)
 
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME trainer_test
-    SOURCES readers_test.cc scene_spec_test.cc windows_test.cc
+    SOURCES plots_test.cc readers_test.cc scene_spec_test.cc windows_test.cc
+    DEPS dcm::trainer)
+  # The LibTorch training tests, in one executable (each torch process costs
+  # ~0.5 s to start).
+  dcm_add_test(NAME trainer_model_test
+    SOURCES train_test.cc
     DEPS dcm::trainer)
 endif()

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "trainer/commands.h"
+#include "trainer/experiment.h"
 
 namespace {
 
@@ -23,6 +24,53 @@ void AddSceneFlags(CLI::App* cmd, dcm::trainer::SceneSelection* s,
       ->check(CLI::ExistingFile);
   cmd->add_option("--scenes", s->only, "Only these scenes (comma separated)")
       ->delimiter(',');
+}
+
+// Flags shared by `train` and `experiment` for the learned models.
+void AddLearnedFlags(CLI::App* cmd, dcm::trainer::TrainCommandOptions* o) {
+  auto& t = o->train;
+  cmd->add_option("--epochs", t.epochs, "Training epochs")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--batch-size", t.batch_size, "Windows per batch")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--g-lr", t.g_learning_rate,
+                  "Generator (and maps) Adam learning rate")
+      ->capture_default_str();
+  cmd->add_option("--d-lr", t.d_learning_rate,
+                  "Discriminator Adam learning rate")
+      ->capture_default_str();
+  cmd->add_option("--g-clip", t.g_clip,
+                  "Generator gradient-norm clip (0 = none)")
+      ->capture_default_str();
+  cmd->add_option("--d-clip", t.d_clip,
+                  "Discriminator gradient-norm clip (0 = none)")
+      ->capture_default_str();
+  cmd->add_option("--seed", t.seed, "Random seed")->capture_default_str();
+  cmd->add_option("--threads", t.threads, "LibTorch threads")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option(
+         "--time-limit", t.time_limit_seconds,
+         "Stop after the epoch that passes this many seconds (0 = none)")
+      ->capture_default_str();
+  cmd->add_flag("--resume", t.resume,
+                "Continue from the run's saved state if there is one");
+  cmd->add_option("--map-features", o->map_features,
+                  "F_map (default: the model's)");
+  cmd->add_option("--resnet-width", o->resnet_base_width,
+                  "MapEncoder_R stem width (64 = ResNet18)");
+  cmd->add_option("--best-k", o->best_k, "Variety loss samples (1 = plain L2)");
+  cmd->add_option("--aux-patches", o->aux_patches_per_scene,
+                  "Auxiliary-loss patches per scene and step");
+  cmd->add_option("--best-of", o->best_of,
+                  "Samples for the best-of-K evaluation")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option(
+      "--store", o->store_dir,
+      "Publish the selected model (Ours) into this checkpoint store");
 }
 
 int Fail(const std::string& message) {
@@ -148,6 +196,42 @@ int main(int argc, char** argv) {
       "--plots", eval.plots_dir,
       "Write example predictions per scene and model (PNG) into DIR");
 
+  dcm::trainer::TrainCommandOptions train;
+  CLI::App* train_cmd = app.add_subcommand(
+      "train",
+      "Train one learned model (a paper row), evaluate it, publish it");
+  AddSceneFlags(train_cmd, &train.scenes, /*data_root_required=*/true);
+  train_cmd
+      ->add_option("--row", train.row,
+                   "sgan, sgan-p, ours, ours-no-pooling, ours-no-labels")
+      ->capture_default_str();
+  train_cmd
+      ->add_option("--out", train.train.out_dir,
+                   "Run directory (state, best model, curves, pictures)")
+      ->required();
+  AddLearnedFlags(train_cmd, &train);
+
+  dcm::trainer::ExperimentOptions experiment;
+  CLI::App* experiment_cmd = app.add_subcommand(
+      "experiment",
+      "The paper's Table I: baselines and learned rows, with pictures");
+  AddSceneFlags(experiment_cmd, &experiment.scenes,
+                /*data_root_required=*/false);
+  experiment_cmd->add_option("--out", experiment.out_dir, "Output directory")
+      ->required();
+  experiment_cmd->add_flag(
+      "--quick", experiment.quick,
+      "Train briefly on a synthetic scene (about a minute)");
+  experiment_cmd
+      ->add_option("--rows", experiment.rows, "Rows (comma separated)")
+      ->delimiter(',')
+      ->capture_default_str();
+  experiment_cmd
+      ->add_option("--synth-seed", experiment.synth_seed,
+                   "Seed of the --quick scene")
+      ->capture_default_str();
+  AddLearnedFlags(experiment_cmd, &experiment.learned);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -172,6 +256,9 @@ int main(int argc, char** argv) {
     if (render_cmd->parsed()) status = dcm::trainer::RunDataRender(render);
     if (background_cmd->parsed())
       status = dcm::trainer::RunBackground(background);
+    if (train_cmd->parsed()) status = dcm::trainer::RunTrain(train);
+    if (experiment_cmd->parsed())
+      status = dcm::trainer::RunExperiment(experiment);
     if (eval_cmd->parsed()) status = dcm::trainer::RunEval(eval);
   } catch (const std::exception& e) {
     return Fail(e.what());

@@ -1,0 +1,259 @@
+#include "trainer/experiment.h"
+
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "common/file.h"
+#include "common/status.h"
+#include "store/sha256.h"
+#include "synth/synth.h"
+#include "trainer/dataset.h"
+#include "trainer/evaluate.h"
+#include "trainer/publish.h"
+#include "trainer/render_data.h"
+#include "trainer/training_data.h"
+
+namespace dcm::trainer {
+namespace {
+
+// The selected scenes, loaded and prepared, with a description of the
+// training data for manifests.
+struct LoadedScenes {
+  std::vector<SceneData> scenes;
+  std::vector<SceneTrainingData> training;
+  nlohmann::json data;
+};
+
+absl::StatusOr<LoadedScenes> LoadForTraining(const SceneSelection& selection) {
+  ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs, SelectScenes(selection));
+  LoadedScenes loaded;
+  loaded.data["scenes"] = nlohmann::json::array();
+  std::string digests;
+  for (const SceneSpec& spec : specs) {
+    ASSIGN_OR_RETURN(SceneData scene, LoadScene(spec, selection.data_root));
+    ASSIGN_OR_RETURN(
+        SceneTrainingData training,
+        PrepareScene(scene, selection.data_root, PrepareOptions{}));
+    ASSIGN_OR_RETURN(
+        const store::FileDigest digest,
+        store::Sha256File(Resolve(selection.data_root, spec.annotations)));
+    digests += digest.sha256;
+    loaded.data["scenes"].push_back({{"name", spec.name},
+                                     {"annotations", spec.annotations},
+                                     {"sha256", digest.sha256},
+                                     {"scale_px", training.scale},
+                                     {"windows",
+                                      {{"train", training.windows[0].size()},
+                                       {"val", training.windows[1].size()},
+                                       {"test", training.windows[2].size()}}}});
+    spdlog::info(
+        "scene {}: {}/{}/{} train/val/test windows, step scale {:.2f} px, "
+        "labels {:.0f}% / {:.0f}%",
+        spec.name, training.windows[0].size(), training.windows[1].size(),
+        training.windows[2].size(), training.scale,
+        100 * training.labelled_fraction[0],
+        100 * training.labelled_fraction[1]);
+    loaded.scenes.push_back(std::move(scene));
+    loaded.training.push_back(std::move(training));
+  }
+  loaded.data["hash"] = store::Sha256Hex(digests);
+  return loaded;
+}
+
+absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
+  ASSIGN_OR_RETURN(predictor::ModelConfig c,
+                   predictor::ModelConfigForRow(o.row));
+  if (o.map_features > 0) c.map_features = o.map_features;
+  if (o.resnet_base_width > 0) c.resnet_base_width = o.resnet_base_width;
+  if (o.best_k > 0) c.best_k = o.best_k;
+  if (o.aux_patches_per_scene > 0)
+    c.aux_patches_per_scene = o.aux_patches_per_scene;
+  RETURN_IF_ERROR(predictor::ValidateModelConfig(c));
+  return c;
+}
+
+struct RowOutcome {
+  EvaluationResult single;
+  EvaluationResult best_of;
+  TrainResult train;
+};
+
+absl::StatusOr<EvaluationResult> EvaluateSplit(
+    WindowPredictor& model, const std::vector<SceneData>& scenes, int samples) {
+  EvaluateOptions eval;
+  eval.split = Split::kTest;
+  eval.num_samples = samples;
+  return Evaluate(model, scenes, eval);
+}
+
+// Writes one example-predictions picture per scene for `model`.
+absl::Status WriteExamples(WindowPredictor& model, const LoadedScenes& loaded,
+                           const std::string& data_root,
+                           const std::string& dir) {
+  RETURN_IF_ERROR(MakeDirectories(dir));
+  for (size_t s = 0; s < loaded.scenes.size(); ++s) {
+    const std::string path = absl::StrCat(dir, "/", loaded.scenes[s].spec.name,
+                                          "_", model.name(), "_examples.png");
+    RETURN_IF_ERROR(RenderExamplePredictions(model, loaded.scenes[s], data_root,
+                                             loaded.training[s].windows[2],
+                                             WindowOptions{}, 6, path));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
+                                            const TrainCommandOptions& options,
+                                            const std::string& run_dir,
+                                            const std::string& pictures_dir) {
+  TrainOptions train = options.train;
+  ASSIGN_OR_RETURN(train.model, RowConfig(options));
+  train.out_dir = run_dir;
+  train.run_name = options.row;
+  RowOutcome outcome;
+  ASSIGN_OR_RETURN(outcome.train, Train(loaded.training, train));
+  ASSIGN_OR_RETURN(std::unique_ptr<WindowPredictor> model,
+                   LoadLearnedPredictor(outcome.train.best_dir, options.row,
+                                        train.threads, train.seed));
+  ASSIGN_OR_RETURN(outcome.single, EvaluateSplit(*model, loaded.scenes, 1));
+  ASSIGN_OR_RETURN(outcome.best_of,
+                   EvaluateSplit(*model, loaded.scenes, options.best_of));
+  RETURN_IF_ERROR(WriteExamples(*model, loaded, options.scenes.data_root,
+                                pictures_dir + "/predictions"));
+  if (train.model.use_maps) {
+    RETURN_IF_ERROR(
+        RenderLearnedMaps(outcome.train.best_dir,
+                          absl::StrCat(pictures_dir, "/maps/", options.row)));
+  }
+  if (!options.store_dir.empty()) {
+    nlohmann::json metadata;
+    metadata["training_data"] = loaded.data;
+    metadata["row"] = options.row;
+    metadata["validation"] = {{"ade_px", outcome.train.best_val_ade},
+                              {"fde_px", outcome.train.best_val_fde},
+                              {"epoch", outcome.train.best_epoch}};
+    metadata["test"] = ResultsToJson({outcome.single})["models"][0];
+    ASSIGN_OR_RETURN(
+        const PublishedVersions v,
+        PublishModel(outcome.train.best_dir, options.store_dir, metadata));
+    std::string maps;
+    for (const auto& [scene, version] : v.maps)
+      absl::StrAppend(&maps, " ", scene, "=v", version);
+    spdlog::info("published weights v{} and maps{} to {}", v.weights, maps,
+                 options.store_dir);
+  }
+  return outcome;
+}
+
+std::string TableMarkdown(const std::vector<EvaluationResult>& single,
+                          const std::vector<EvaluationResult>& best_of, int k) {
+  return absl::StrCat("## ADE / FDE in pixels, test split, single sample\n\n",
+                      FormatMarkdownTable(single, false),
+                      "\n## ADE / FDE in metres, single sample\n\n",
+                      FormatMarkdownTable(single, true),
+                      "\n## ADE / FDE in pixels, best of ", k,
+                      " samples (per agent; deterministic baselines repeat "
+                      "their single sample)\n\n",
+                      FormatMarkdownTable(best_of, false));
+}
+
+}  // namespace
+
+absl::Status RunTrain(const TrainCommandOptions& options) {
+  if (options.train.out_dir.empty())
+    return absl::InvalidArgumentError("--out is required");
+  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(options.scenes));
+  ASSIGN_OR_RETURN(const RowOutcome outcome,
+                   TrainAndEvaluate(loaded, options, options.train.out_dir,
+                                    options.train.out_dir));
+  ASSIGN_OR_RETURN(auto cv, MakeBaseline("cv"));
+  ASSIGN_OR_RETURN(const EvaluationResult cv_result,
+                   EvaluateSplit(*cv, loaded.scenes, 1));
+  const std::vector<EvaluationResult> single = {cv_result, outcome.single};
+  const std::vector<EvaluationResult> best = {cv_result, outcome.best_of};
+  std::printf("ADE / FDE in pixels, test split, single sample\n%s\n",
+              FormatTable(single, false).c_str());
+  std::printf("best of %d\n%s", options.best_of,
+              FormatTable(best, false).c_str());
+  RETURN_IF_ERROR(
+      WriteFileAtomically(options.train.out_dir + "/results.md",
+                          TableMarkdown(single, best, options.best_of)));
+  nlohmann::json j = {{"single", ResultsToJson(single)},
+                      {"best_of", ResultsToJson(best)}};
+  return WriteFileAtomically(options.train.out_dir + "/results.json",
+                             j.dump(2) + "\n");
+}
+
+absl::Status RunExperiment(const ExperimentOptions& options) {
+  if (options.out_dir.empty())
+    return absl::InvalidArgumentError("--out is required");
+  RETURN_IF_ERROR(MakeDirectories(options.out_dir));
+  TrainCommandOptions learned = options.learned;
+  learned.scenes = options.scenes;
+  if (options.quick) {
+    synth::Options synth;
+    synth.seed = options.synth_seed;
+    const std::string root = options.out_dir + "/synth";
+    ASSIGN_OR_RETURN(const synth::Scene scene, synth::Generate(synth));
+    RETURN_IF_ERROR(synth::WriteScene(scene, root));
+    learned.scenes = {
+        .data_root = root, .scene_file = root + "/scenes.json", .only = {}};
+    spdlog::info("quick: synthetic scene (seed {}) in {}", options.synth_seed,
+                 root);
+  }
+  if (learned.scenes.data_root.empty()) {
+    return absl::InvalidArgumentError("--data-root is required (or --quick)");
+  }
+  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(learned.scenes));
+  std::vector<EvaluationResult> single, best;
+  for (const std::string& row : options.rows) {
+    if (row == "linear" || row == "cv") {
+      ASSIGN_OR_RETURN(auto model, MakeBaseline(row));
+      spdlog::info("row {}: evaluating", row);
+      ASSIGN_OR_RETURN(EvaluationResult r,
+                       EvaluateSplit(*model, loaded.scenes, 1));
+      RETURN_IF_ERROR(WriteExamples(*model, loaded, learned.scenes.data_root,
+                                    options.out_dir + "/predictions"));
+      single.push_back(r);
+      best.push_back(r);
+      continue;
+    }
+    TrainCommandOptions row_options = learned;
+    row_options.row = row;
+    // Only the full model is published; the ablations are for the table.
+    if (row != "ours") row_options.store_dir.clear();
+    ASSIGN_OR_RETURN(
+        const RowOutcome outcome,
+        TrainAndEvaluate(loaded, row_options, options.out_dir + "/runs/" + row,
+                         options.out_dir));
+    single.push_back(outcome.single);
+    best.push_back(outcome.best_of);
+    std::printf("%s\n", FormatTable(single, false).c_str());
+    // The table so far, so a long run can be watched (and survives a stop).
+    RETURN_IF_ERROR(
+        WriteFileAtomically(options.out_dir + "/table1.md",
+                            TableMarkdown(single, best, learned.best_of)));
+  }
+  std::printf(
+      "ADE / FDE in pixels, test split, single sample\n%s\nbest of %d\n%s",
+      FormatTable(single, false).c_str(), learned.best_of,
+      FormatTable(best, false).c_str());
+  RETURN_IF_ERROR(
+      WriteFileAtomically(options.out_dir + "/table1.md",
+                          TableMarkdown(single, best, learned.best_of)));
+  nlohmann::json j = {
+      {"single", ResultsToJson(single)}, {"best_of", ResultsToJson(best)},
+      {"best_of_k", learned.best_of},    {"training_data", loaded.data},
+      {"source_commit", SourceCommit()}, {"epochs", learned.train.epochs},
+      {"quick", options.quick}};
+  RETURN_IF_ERROR(
+      WriteFileAtomically(options.out_dir + "/table1.json", j.dump(2) + "\n"));
+  spdlog::info("wrote {}/table1.md and table1.json", options.out_dir);
+  return absl::OkStatus();
+}
+
+}  // namespace dcm::trainer

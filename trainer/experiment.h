@@ -1,0 +1,60 @@
+// `dcm-train train` and `dcm-train experiment`: training learned models on
+// real or synthetic scenes, and the paper's Table I (learned rows beside the
+// Linear and constant-velocity baselines), with pictures.
+#ifndef DCM_TRAINER_EXPERIMENT_H_
+#define DCM_TRAINER_EXPERIMENT_H_
+
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "trainer/commands.h"
+#include "trainer/train.h"
+
+namespace dcm::trainer {
+
+struct TrainCommandOptions {
+  SceneSelection scenes;
+  // Paper row: sgan, sgan-p, ours, ours-no-pooling, ours-no-labels.
+  std::string row = "ours";
+  // Training options; train.model is replaced by the row's config with the
+  // overrides below applied.
+  TrainOptions train;
+  // Overrides of the row's model config; < 0 keeps the default.
+  int map_features = -1;
+  int resnet_base_width = -1;
+  int best_k = -1;
+  int aux_patches_per_scene = -1;
+  // Publish the selected model into this checkpoint store; empty = don't.
+  std::string store_dir;
+  // Test-split evaluation after training: best-of-K samples besides the
+  // single-sample numbers.
+  int best_of = 20;
+};
+// Trains one row, evaluates it on the test split, writes example
+// predictions and map pictures under train.out_dir and publishes to the
+// store when asked.
+absl::Status RunTrain(const TrainCommandOptions& options);
+
+struct ExperimentOptions {
+  SceneSelection scenes;
+  std::string out_dir;
+  // Generate a synthetic scene under out_dir and train briefly on it
+  // (about a minute in all) instead of the given scenes.
+  bool quick = false;
+  uint64_t synth_seed = 1;
+  // Rows of the table, in order.
+  std::vector<std::string> rows = {"linear",        "cv",   "sgan",
+                                   "sgan-p",        "ours", "ours-no-pooling",
+                                   "ours-no-labels"};
+  // Training options shared by the learned rows (model config per row).
+  TrainCommandOptions learned;
+};
+// Runs every row and writes out_dir/table1.md and table1.json (single sample
+// and best-of-K, ADE / FDE in pixels and metres), the runs' loss curves,
+// example predictions per scene and the learned maps' pictures.
+absl::Status RunExperiment(const ExperimentOptions& options);
+
+}  // namespace dcm::trainer
+
+#endif  // DCM_TRAINER_EXPERIMENT_H_

@@ -1,0 +1,701 @@
+// The training loop and the learned WindowPredictor. The only trainer file
+// (with learned_maps.cc) that includes LibTorch; exceptions from LibTorch are
+// caught at the three public entry points below.
+#include "trainer/train.h"
+
+#include <spdlog/spdlog.h>
+#include <torch/torch.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <numeric>
+#include <opencv2/core.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/file.h"
+#include "common/rng.h"
+#include "common/status.h"
+#include "maps/render.h"
+#include "predictor/deep_context_model.h"
+#include "predictor/losses.h"
+#include "trainer/plots.h"
+
+namespace dcm::trainer {
+namespace {
+
+using predictor::DeepContextModel;
+using predictor::ModelConfig;
+using predictor::TrajectoryBatch;
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// Runs `f`, turning LibTorch (and other) exceptions into INTERNAL.
+template <typename F>
+auto TorchCall(const char* what, F&& f) -> decltype(f()) {
+  try {
+    return f();
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat(what, ": ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat(what, ": ", e.what()));
+  }
+}
+
+// A window together with the model's index of its scene.
+struct WindowRef {
+  const Window* window;
+  int64_t scene;
+};
+
+// Builds the batch of `refs`. With `observed_only` the futures stay
+// undefined (inference).
+TrajectoryBatch BuildBatch(const std::vector<WindowRef>& refs,
+                           const std::vector<double>& scales, int obs_len,
+                           int pred_len, bool observed_only) {
+  int64_t agents = 0;
+  for (const WindowRef& r : refs)
+    agents += static_cast<int64_t>(r.window->agents.size());
+  const int seq = obs_len + pred_len;
+  std::vector<float> abs(static_cast<size_t>(seq) * agents * 2);
+  std::vector<int64_t> scene(agents), sse(refs.size() * 2);
+  std::vector<float> scale(agents);
+  int64_t b = 0;
+  for (size_t w = 0; w < refs.size(); ++w) {
+    sse[2 * w] = b;
+    for (const AgentWindow& a : refs[w].window->agents) {
+      for (int t = 0; t < seq; ++t) {
+        abs[(static_cast<size_t>(t) * agents + b) * 2] =
+            static_cast<float>(a.pixel[t].x);
+        abs[(static_cast<size_t>(t) * agents + b) * 2 + 1] =
+            static_cast<float>(a.pixel[t].y);
+      }
+      scene[b] = refs[w].scene;
+      scale[b] = static_cast<float>(scales[refs[w].scene]);
+      ++b;
+    }
+    sse[2 * w + 1] = b;
+  }
+  const torch::Tensor all =
+      torch::from_blob(abs.data(), {seq, agents, 2}).clone();
+  torch::Tensor rel = torch::zeros_like(all);
+  rel.slice(0, 1) = all.slice(0, 1) - all.slice(0, 0, seq - 1);
+  TrajectoryBatch batch;
+  batch.obs_abs = all.slice(0, 0, obs_len).contiguous();
+  batch.obs_rel = rel.slice(0, 0, obs_len).contiguous();
+  batch.obs_rel[0].zero_();
+  if (!observed_only) {
+    batch.pred_abs = all.slice(0, obs_len).contiguous();
+    batch.pred_rel = rel.slice(0, obs_len).contiguous();
+  }
+  batch.scene = torch::from_blob(scene.data(), {agents}, torch::kInt64).clone();
+  batch.scale = torch::from_blob(scale.data(), {agents}).clone();
+  batch.seq_start_end =
+      torch::from_blob(sse.data(), {static_cast<int64_t>(refs.size()), 2},
+                       torch::kInt64)
+          .clone();
+  return batch;
+}
+
+// The description of a saved model beside its weights.
+nlohmann::json ModelJson(const ModelConfig& config,
+                         const std::vector<SceneTrainingData>& scenes) {
+  nlohmann::json j;
+  j["config"] = predictor::ModelConfigToJson(config);
+  j["scenes"] = nlohmann::json::array();
+  for (const SceneTrainingData& s : scenes) {
+    j["scenes"].push_back({{"name", s.name},
+                           {"height", s.height},
+                           {"width", s.width},
+                           {"scale", s.scale}});
+  }
+  return j;
+}
+
+struct SavedScene {
+  std::string name;
+  predictor::MapSize size;
+  double scale = 1;
+};
+
+absl::StatusOr<std::pair<ModelConfig, std::vector<SavedScene>>> ReadModelJson(
+    const std::string& model_dir) {
+  const std::string path = model_dir + "/model.json";
+  ASSIGN_OR_RETURN(const std::string text, ReadFileToString(path));
+  const nlohmann::json j =
+      nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.contains("config") || !j.contains("scenes")) {
+    return absl::DataLossError(absl::StrCat(path, ": not a model description"));
+  }
+  ASSIGN_OR_RETURN(ModelConfig config,
+                   predictor::ModelConfigFromJson(j["config"]));
+  std::vector<SavedScene> scenes;
+  for (const auto& s : j["scenes"]) {
+    scenes.push_back(
+        {s.value("name", ""),
+         {s.value("height", int64_t{0}), s.value("width", int64_t{0})},
+         s.value("scale", 1.0)});
+  }
+  return std::make_pair(config, scenes);
+}
+
+// Single-sample ADE / FDE (pixels) of `model` on the windows of one split,
+// per scene, in chunks.
+std::vector<std::pair<double, double>> Validate(
+    DeepContextModel& model, const std::vector<SceneTrainingData>& scenes,
+    const std::vector<double>& scales, Split split, at::Generator& generator) {
+  std::vector<std::pair<double, double>> errors;
+  const ModelConfig& config = model.config();
+  for (size_t s = 0; s < scenes.size(); ++s) {
+    const auto& windows = scenes[s].windows[static_cast<int>(split)];
+    double ade_sum = 0, fde_sum = 0;
+    int64_t agents = 0;
+    for (size_t start = 0; start < windows.size(); start += 256) {
+      std::vector<WindowRef> refs;
+      for (size_t i = start; i < std::min(windows.size(), start + 256); ++i) {
+        refs.push_back({&windows[i], static_cast<int64_t>(s)});
+      }
+      const TrajectoryBatch batch =
+          BuildBatch(refs, scales, config.obs_len, config.pred_len,
+                     /*observed_only=*/false);
+      auto pred = model.Predict(batch, 1, generator);
+      if (!pred.ok())
+        throw std::runtime_error(std::string(pred.status().message()));
+      const torch::Tensor dist =
+          (pred->select(0, 0) - batch.pred_abs).norm(2, -1);  // [P, B]
+      ade_sum += dist.sum().item<double>();
+      fde_sum += dist[-1].sum().item<double>();
+      agents += batch.num_agents();
+    }
+    errors.push_back({agents > 0 ? ade_sum / (agents * config.pred_len) : NAN,
+                      agents > 0 ? fde_sum / agents : NAN});
+  }
+  return errors;
+}
+
+nlohmann::json HistoryJson(const std::vector<EpochStats>& history) {
+  nlohmann::json j = nlohmann::json::array();
+  for (const EpochStats& e : history) {
+    j.push_back({{"epoch", e.epoch},
+                 {"d_loss", e.d_loss},
+                 {"g_total", e.g_total},
+                 {"g_score", e.g_score},
+                 {"g_traj", e.g_traj},
+                 {"image", e.image},
+                 {"labels", e.labels},
+                 {"sparsity", e.sparsity},
+                 {"val_ade", e.val_ade},
+                 {"val_fde", e.val_fde},
+                 {"seconds", e.seconds},
+                 {"windows", e.windows}});
+  }
+  return j;
+}
+
+std::vector<EpochStats> HistoryFromJson(const nlohmann::json& j) {
+  std::vector<EpochStats> history;
+  for (const auto& e : j) {
+    EpochStats s;
+    s.epoch = e.value("epoch", 0);
+    s.d_loss = e.value("d_loss", 0.0);
+    s.g_total = e.value("g_total", 0.0);
+    s.g_score = e.value("g_score", 0.0);
+    s.g_traj = e.value("g_traj", 0.0);
+    s.image = e.value("image", 0.0);
+    s.labels = e.value("labels", 0.0);
+    s.sparsity = e.value("sparsity", 0.0);
+    s.val_ade = e.value("val_ade", 0.0);
+    s.val_fde = e.value("val_fde", 0.0);
+    s.seconds = e.value("seconds", 0.0);
+    s.windows = e.value("windows", int64_t{0});
+    history.push_back(s);
+  }
+  return history;
+}
+
+absl::Status WriteLossCurves(const std::string& path, const std::string& title,
+                             const std::vector<EpochStats>& history,
+                             bool maps) {
+  std::vector<Series> series = {{"val ADE (px)", {}},
+                                {"val FDE (px)", {}},
+                                {"L_traj", {}},
+                                {"L_score (G)", {}},
+                                {"D loss", {}}};
+  if (maps) {
+    series.push_back({"L_image", {}});
+    series.push_back({"L_labels", {}});
+    series.push_back({"L_sparsity", {}});
+  }
+  for (const EpochStats& e : history) {
+    series[0].values.push_back(e.val_ade);
+    series[1].values.push_back(e.val_fde);
+    series[2].values.push_back(e.g_traj);
+    series[3].values.push_back(e.g_score);
+    series[4].values.push_back(e.d_loss);
+    if (maps) {
+      series[5].values.push_back(e.image);
+      series[6].values.push_back(e.labels);
+      series[7].values.push_back(e.sparsity);
+    }
+  }
+  return WriteLinePlots(path, title, series);
+}
+
+void ShowProgress(const TrainOptions& options, int epoch, size_t done,
+                  size_t total, double d_loss, double g_loss,
+                  Clock::time_point start) {
+  if (!options.progress || !::isatty(2)) return;
+  constexpr int kWidth = 30;
+  const int filled =
+      static_cast<int>(kWidth * done / std::max<size_t>(total, 1));
+  std::fprintf(stderr,
+               "\r[%s] epoch %d/%d [%s%s] %zu/%zu  D %.3f  G %.3f  %.0fs ",
+               options.run_name.c_str(), epoch, options.epochs,
+               std::string(filled, '#').c_str(),
+               std::string(kWidth - filled, '.').c_str(), done, total, d_loss,
+               g_loss, SecondsSince(start));
+  if (done == total) std::fputs("\r\x1b[K", stderr);
+  std::fflush(stderr);
+}
+
+absl::StatusOr<TrainResult> TrainImpl(
+    const std::vector<SceneTrainingData>& scenes, const TrainOptions& options) {
+  const auto start = Clock::now();
+  const ModelConfig& config = options.model;
+  RETURN_IF_ERROR(predictor::ValidateModelConfig(config));
+  if (options.out_dir.empty())
+    return absl::InvalidArgumentError("out_dir is required");
+  if (options.epochs < 1 || options.batch_size < 1) {
+    return absl::InvalidArgumentError("epochs and batch_size must be >= 1");
+  }
+  at::set_num_threads(std::max(1, options.threads));
+  torch::manual_seed(options.seed);
+
+  std::vector<predictor::MapSize> sizes;
+  std::vector<double> scales;
+  std::vector<WindowRef> train;
+  for (size_t s = 0; s < scenes.size(); ++s) {
+    sizes.push_back({scenes[s].height, scenes[s].width});
+    scales.push_back(scenes[s].scale);
+    for (const Window& w : scenes[s].windows[static_cast<int>(Split::kTrain)]) {
+      train.push_back({&w, static_cast<int64_t>(s)});
+    }
+  }
+  if (train.empty())
+    return absl::FailedPreconditionError("no training windows");
+  ASSIGN_OR_RETURN(std::unique_ptr<DeepContextModel> model,
+                   DeepContextModel::Create(config, sizes));
+
+  // Auxiliary inputs: the reference images and labels as tensors.
+  std::vector<predictor::SceneAuxInputs> aux(scenes.size());
+  for (size_t s = 0; s < scenes.size(); ++s) {
+    aux[s].scene = static_cast<int64_t>(s);
+    aux[s].image = torch::from_blob(const_cast<float*>(scenes[s].image.data()),
+                                    {3, scenes[s].height, scenes[s].width})
+                       .clone();
+    if (config.use_labels) {
+      aux[s].labels =
+          torch::from_blob(const_cast<float*>(scenes[s].labels.data()),
+                           {2, scenes[s].height, scenes[s].width})
+              .clone();
+    }
+  }
+
+  torch::optim::Adam g_opt(model->generator_parameters(),
+                           torch::optim::AdamOptions(options.g_learning_rate));
+  torch::optim::Adam d_opt(model->discriminator_parameters(),
+                           torch::optim::AdamOptions(options.d_learning_rate));
+
+  const std::string state_dir = options.out_dir + "/state";
+  const std::string best_dir = options.out_dir + "/best";
+  RETURN_IF_ERROR(MakeDirectories(state_dir));
+  TrainResult result;
+  result.best_dir = best_dir;
+  int first_epoch = 1;
+  if (options.resume && std::filesystem::exists(state_dir + "/state.json")) {
+    ASSIGN_OR_RETURN(const std::string text,
+                     ReadFileToString(state_dir + "/state.json"));
+    const nlohmann::json state = nlohmann::json::parse(text);
+    RETURN_IF_ERROR(model->Load(state_dir + "/model"));
+    torch::load(g_opt, state_dir + "/g_opt.pt");
+    torch::load(d_opt, state_dir + "/d_opt.pt");
+    result.history = HistoryFromJson(state["history"]);
+    result.best_epoch = state.value("best_epoch", -1);
+    result.best_val_ade = state.value("best_val_ade", 0.0);
+    result.best_val_fde = state.value("best_val_fde", 0.0);
+    first_epoch = state.value("epoch", 0) + 1;
+    spdlog::info(
+        "[{}] resuming after epoch {} (best val ADE {:.2f} at epoch {})",
+        options.run_name, first_epoch - 1, result.best_val_ade,
+        result.best_epoch);
+  }
+
+  const std::string model_json = ModelJson(config, scenes).dump(2) + "\n";
+  for (int epoch = first_epoch; epoch <= options.epochs; ++epoch) {
+    const auto epoch_start = Clock::now();
+    // Everything random in an epoch derives from (seed, epoch), so a resumed
+    // run draws what the uninterrupted one would have.
+    const uint64_t epoch_seed =
+        options.seed * 1000003ULL + static_cast<uint64_t>(epoch);
+    torch::manual_seed(epoch_seed);
+    at::Generator aux_generator =
+        at::detail::createCPUGenerator(epoch_seed ^ 0x5eedULL);
+    Rng rng(epoch_seed);
+    std::vector<WindowRef> order = train;
+    for (size_t i = order.size(); i > 1; --i)
+      std::swap(order[i - 1], order[rng.UniformInt(i)]);
+
+    model->train(true);
+    EpochStats stats;
+    stats.epoch = epoch;
+    const size_t num_batches =
+        (order.size() + options.batch_size - 1) / options.batch_size;
+    for (size_t b = 0; b < num_batches; ++b) {
+      const std::vector<WindowRef> refs(
+          order.begin() + b * options.batch_size,
+          order.begin() + std::min(order.size(), (b + 1) * options.batch_size));
+      const TrajectoryBatch batch =
+          BuildBatch(refs, scales, config.obs_len, config.pred_len,
+                     /*observed_only=*/false);
+      predictor::ContextMapsImpl* maps = model->maps_or_null();
+
+      // Discriminator step: the maps enter D detached and G runs without
+      // gradient, so only D changes.
+      torch::Tensor fake_rel;
+      {
+        torch::NoGradGuard no_grad;
+        fake_rel = model->generator()->forward(batch, maps);
+      }
+      const torch::Tensor real_logits = model->discriminator()->forward(
+          predictor::FullRealAbs(batch), predictor::FullRealRel(batch), batch,
+          maps);
+      const torch::Tensor fake_logits = model->discriminator()->forward(
+          predictor::FullFakeAbs(batch, fake_rel),
+          predictor::FullFakeRel(batch, fake_rel), batch, maps);
+      const torch::Tensor d_loss =
+          predictor::DiscriminatorLoss(real_logits, fake_logits, config);
+      d_opt.zero_grad();
+      d_loss.backward();
+      if (options.d_clip > 0) {
+        torch::nn::utils::clip_grad_norm_(model->discriminator_parameters(),
+                                          options.d_clip);
+      }
+      d_opt.step();
+
+      // Generator step (with maps and the auxiliary map losses).
+      g_opt.zero_grad();
+      torch::Tensor traj;
+      torch::Tensor pred_rel;
+      if (config.best_k > 1) {
+        std::vector<torch::Tensor> samples;
+        for (int k = 0; k < config.best_k; ++k) {
+          samples.push_back(model->generator()->forward(batch, maps));
+        }
+        pred_rel = samples.back();
+        traj = predictor::VarietyL2Loss(torch::stack(samples), batch.pred_rel,
+                                        batch.scale, batch.seq_start_end,
+                                        config.traj_loss_in_pixels);
+      } else {
+        pred_rel = model->generator()->forward(batch, maps);
+        traj = predictor::TrajectoryL2Loss(
+            pred_rel, batch.pred_rel, batch.scale, config.traj_loss_in_pixels);
+      }
+      const torch::Tensor g_logits = model->discriminator()->forward(
+          predictor::FullFakeAbs(batch, pred_rel),
+          predictor::FullFakeRel(batch, pred_rel), batch, maps);
+      const torch::Tensor score =
+          predictor::GeneratorAdversarialLoss(g_logits, config);
+      predictor::AuxLosses aux_losses;
+      if (config.use_maps) {
+        for (auto& a : aux) {
+          a.corners = predictor::SampleAuxCorners(
+              a.image.size(1), a.image.size(2), config.aux_patch_size,
+              config.aux_patches_per_scene, aux_generator);
+        }
+        aux_losses = model->auxiliary()->forward(*model->maps(), aux);
+      }
+      const predictor::GeneratorLossTerms terms =
+          predictor::TotalGeneratorLoss(config, aux_losses, score, traj);
+      terms.total.backward();
+      if (options.g_clip > 0) {
+        torch::nn::utils::clip_grad_norm_(model->generator_parameters(),
+                                          options.g_clip);
+      }
+      g_opt.step();
+
+      const auto value = [](const torch::Tensor& t) {
+        return t.defined() ? t.item<double>() : 0.0;
+      };
+      stats.d_loss += d_loss.item<double>();
+      stats.g_total += terms.total.item<double>();
+      stats.g_score += value(terms.score);
+      stats.g_traj += value(terms.traj);
+      stats.image += value(terms.image);
+      stats.labels += value(terms.labels);
+      stats.sparsity += value(terms.sparsity);
+      stats.windows += static_cast<int64_t>(refs.size());
+      ShowProgress(options, epoch, b + 1, num_batches, stats.d_loss / (b + 1),
+                   stats.g_total / (b + 1), epoch_start);
+    }
+    for (double* v :
+         {&stats.d_loss, &stats.g_total, &stats.g_score, &stats.g_traj,
+          &stats.image, &stats.labels, &stats.sparsity}) {
+      *v /= static_cast<double>(num_batches);
+    }
+
+    model->train(false);
+    at::Generator val_generator = at::detail::createCPUGenerator(options.seed);
+    const auto val =
+        Validate(*model, scenes, scales, Split::kVal, val_generator);
+    for (const auto& [ade, fde] : val) {
+      stats.val_ade += ade / static_cast<double>(val.size());
+      stats.val_fde += fde / static_cast<double>(val.size());
+    }
+    stats.seconds = SecondsSince(epoch_start);
+    result.history.push_back(stats);
+    const bool improved =
+        result.best_epoch < 0 || stats.val_ade < result.best_val_ade;
+    if (improved) {
+      result.best_epoch = epoch;
+      result.best_val_ade = stats.val_ade;
+      result.best_val_fde = stats.val_fde;
+      RETURN_IF_ERROR(model->Save(best_dir));
+      RETURN_IF_ERROR(
+          WriteFileAtomically(best_dir + "/model.json", model_json));
+    }
+    spdlog::info(
+        "[{}] epoch {}/{} {:.1f}s  D {:.3f}  G {:.3f} (score {:.3f} traj "
+        "{:.1f} img {:.3f} lab "
+        "{:.3f} sp {:.4f})  val ADE/FDE {:.2f}/{:.2f} px{}",
+        options.run_name, epoch, options.epochs, stats.seconds, stats.d_loss,
+        stats.g_total, stats.g_score, stats.g_traj, stats.image, stats.labels,
+        stats.sparsity, stats.val_ade, stats.val_fde,
+        improved ? "  *best*" : "");
+
+    // Resumable state after every epoch.
+    RETURN_IF_ERROR(model->Save(state_dir + "/model"));
+    torch::save(g_opt, state_dir + "/g_opt.pt");
+    torch::save(d_opt, state_dir + "/d_opt.pt");
+    const nlohmann::json state = {{"epoch", epoch},
+                                  {"best_epoch", result.best_epoch},
+                                  {"best_val_ade", result.best_val_ade},
+                                  {"best_val_fde", result.best_val_fde},
+                                  {"history", HistoryJson(result.history)}};
+    RETURN_IF_ERROR(
+        WriteFileAtomically(state_dir + "/state.json", state.dump(1)));
+    if (options.time_limit_seconds > 0 &&
+        SecondsSince(start) > options.time_limit_seconds &&
+        epoch < options.epochs) {
+      result.stopped_early = true;
+      spdlog::warn("[{}] time limit of {:.0f}s reached after epoch {}",
+                   options.run_name, options.time_limit_seconds, epoch);
+      break;
+    }
+  }
+  result.seconds = SecondsSince(start);
+  RETURN_IF_ERROR(
+      WriteFileAtomically(options.out_dir + "/history.json",
+                          HistoryJson(result.history).dump(1) + "\n"));
+  RETURN_IF_ERROR(
+      WriteLossCurves(options.out_dir + "/loss_curves.png",
+                      absl::StrCat(options.run_name, ": losses per epoch"),
+                      result.history, config.use_maps));
+  spdlog::info(
+      "[{}] done: {} epochs in {:.0f}s; best val ADE/FDE {:.2f}/{:.2f} px at "
+      "epoch {}",
+      options.run_name, result.history.size(), result.seconds,
+      result.best_val_ade, result.best_val_fde, result.best_epoch);
+  return result;
+}
+
+// The learned model as a WindowPredictor.
+class LearnedPredictor final : public WindowPredictor {
+ public:
+  LearnedPredictor(std::string name, std::unique_ptr<DeepContextModel> model,
+                   std::vector<SavedScene> scenes, uint64_t seed)
+      : name_(std::move(name)),
+        model_(std::move(model)),
+        scenes_(std::move(scenes)),
+        generator_(at::detail::createCPUGenerator(seed)) {
+    for (const SavedScene& s : scenes_) scales_.push_back(s.scale);
+  }
+  std::string name() const override { return name_; }
+
+  absl::StatusOr<std::vector<std::vector<predictor::Trajectory>>> Predict(
+      const SceneData& scene, const std::vector<std::vector<Point2>>& observed,
+      int pred_len, int num_samples) override {
+    int64_t index = -1;
+    for (size_t i = 0; i < scenes_.size(); ++i) {
+      if (scenes_[i].name == scene.spec.name) index = static_cast<int64_t>(i);
+    }
+    if (index < 0) {
+      return absl::NotFoundError(absl::StrCat("model '", name_,
+                                              "' was not trained on scene '",
+                                              scene.spec.name, "'"));
+    }
+    const ModelConfig& config = model_->config();
+    if (pred_len != config.pred_len) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "model predicts ", config.pred_len, " steps, asked for ", pred_len));
+    }
+    return TorchCall(
+        "predict",
+        [&]()
+            -> absl::StatusOr<std::vector<std::vector<predictor::Trajectory>>> {
+          Window window;
+          for (const auto& obs : observed) {
+            AgentWindow a;
+            a.pixel = obs;
+            a.pixel.resize(config.obs_len + config.pred_len, obs.back());
+            window.agents.push_back(std::move(a));
+          }
+          const TrajectoryBatch batch =
+              BuildBatch({{&window, index}}, scales_, config.obs_len,
+                         config.pred_len, /*observed_only=*/true);
+          ASSIGN_OR_RETURN(const torch::Tensor pred,
+                           model_->Predict(batch, num_samples, generator_));
+          const auto acc = pred.accessor<float, 4>();  // [K, P, B, 2]
+          std::vector<std::vector<predictor::Trajectory>> samples(num_samples);
+          for (int k = 0; k < num_samples; ++k) {
+            for (int64_t b = 0; b < batch.num_agents(); ++b) {
+              predictor::Trajectory t(pred_len);
+              for (int p = 0; p < pred_len; ++p)
+                t[p] = {acc[k][p][b][0], acc[k][p][b][1]};
+              samples[k].push_back(std::move(t));
+            }
+          }
+          return samples;
+        });
+  }
+
+ private:
+  const std::string name_;
+  std::unique_ptr<DeepContextModel> model_;
+  const std::vector<SavedScene> scenes_;
+  std::vector<double> scales_;
+  at::Generator generator_;
+};
+
+// Returns an 8-bit BGR picture of decoded label scores [2, H, W]: walkable
+// left, obstacle right; positive scores green, negative red (as the labels).
+cv::Mat LabelScoresImage(const torch::Tensor& scores) {
+  const int64_t h = scores.size(1), w = scores.size(2);
+  cv::Mat image(static_cast<int>(h), static_cast<int>(2 * w + 4), CV_8UC3,
+                cv::Scalar(255, 255, 255));
+  const auto acc = scores.accessor<float, 3>();
+  for (int t = 0; t < 2; ++t) {
+    for (int64_t r = 0; r < h; ++r) {
+      for (int64_t c = 0; c < w; ++c) {
+        const float v = std::clamp(acc[t][r][c], -1.0f, 1.0f);
+        const uint8_t g = static_cast<uint8_t>(255 * std::max(v, 0.0f));
+        const uint8_t red = static_cast<uint8_t>(255 * std::max(-v, 0.0f));
+        image.at<cv::Vec3b>(static_cast<int>(r),
+                            static_cast<int>(c + t * (w + 4))) =
+            cv::Vec3b(0, g, red);
+      }
+    }
+  }
+  return image;
+}
+
+// Returns the decoded reference image [3, H, W] in [0, 1] as 8-bit BGR.
+cv::Mat DecodedImage(const torch::Tensor& rgb) {
+  const torch::Tensor bgr = rgb.clamp(0, 1)
+                                .mul(255)
+                                .to(torch::kUInt8)
+                                .flip(0)
+                                .permute({1, 2, 0})
+                                .contiguous();
+  return cv::Mat(static_cast<int>(bgr.size(0)), static_cast<int>(bgr.size(1)),
+                 CV_8UC3, bgr.data_ptr<uint8_t>())
+      .clone();
+}
+
+absl::Status RenderLearnedMapsImpl(const std::string& model_dir,
+                                   const std::string& out_dir) {
+  ASSIGN_OR_RETURN(auto description, ReadModelJson(model_dir));
+  const ModelConfig& config = description.first;
+  if (!config.use_maps) return absl::OkStatus();
+  std::vector<predictor::MapSize> sizes;
+  for (const SavedScene& s : description.second) sizes.push_back(s.size);
+  ASSIGN_OR_RETURN(std::unique_ptr<DeepContextModel> model,
+                   DeepContextModel::Create(config, sizes));
+  RETURN_IF_ERROR(model->Load(model_dir));
+  model->train(false);
+  RETURN_IF_ERROR(MakeDirectories(out_dir));
+  c10::InferenceMode guard;
+  for (size_t i = 0; i < description.second.size(); ++i) {
+    const std::string& name = description.second[i].name;
+    const torch::Tensor map =
+        model->maps()->map(static_cast<int64_t>(i)).contiguous();
+    const std::vector<float> values(map.data_ptr<float>(),
+                                    map.data_ptr<float>() + map.numel());
+    ASSIGN_OR_RETURN(
+        const cv::Mat pca,
+        PrincipalComponentsImage(values, static_cast<int>(map.size(0)),
+                                 static_cast<int>(map.size(1)),
+                                 static_cast<int>(map.size(2))));
+    RETURN_IF_ERROR(
+        maps::WritePng(absl::StrCat(out_dir, "/", name, "_map_pca.png"), pca));
+    const int64_t halo = predictor::kMapDecoderSHalo;
+    const torch::Tensor padded =
+        torch::constant_pad_nd(map.unsqueeze(0), {halo, halo, halo, halo}, 0);
+    const torch::Tensor scores =
+        model->auxiliary()->decoder_s()->forward(padded)[0].contiguous();
+    RETURN_IF_ERROR(
+        maps::WritePng(absl::StrCat(out_dir, "/", name, "_map_labels.png"),
+                       LabelScoresImage(scores)));
+    const torch::Tensor decoded = model->auxiliary()
+                                      ->decoder_r()
+                                      ->forward(map.unsqueeze(0))[0]
+                                      .contiguous();
+    RETURN_IF_ERROR(
+        maps::WritePng(absl::StrCat(out_dir, "/", name, "_map_image.png"),
+                       DecodedImage(decoded)));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status RenderLearnedMaps(const std::string& model_dir,
+                               const std::string& out_dir) {
+  return TorchCall("rendering maps",
+                   [&]() { return RenderLearnedMapsImpl(model_dir, out_dir); });
+}
+
+absl::StatusOr<TrainResult> Train(const std::vector<SceneTrainingData>& scenes,
+                                  const TrainOptions& options) {
+  return TorchCall("training", [&]() { return TrainImpl(scenes, options); });
+}
+
+absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
+    const std::string& model_dir, const std::string& name, int threads,
+    uint64_t seed) {
+  return TorchCall(
+      "loading model",
+      [&]() -> absl::StatusOr<std::unique_ptr<WindowPredictor>> {
+        at::set_num_threads(std::max(1, threads));
+        ASSIGN_OR_RETURN(auto description, ReadModelJson(model_dir));
+        std::vector<predictor::MapSize> sizes;
+        for (const SavedScene& s : description.second) sizes.push_back(s.size);
+        ASSIGN_OR_RETURN(std::unique_ptr<DeepContextModel> model,
+                         DeepContextModel::Create(description.first, sizes));
+        RETURN_IF_ERROR(model->Load(model_dir));
+        model->train(false);
+        return std::unique_ptr<WindowPredictor>(
+            std::make_unique<LearnedPredictor>(
+                name, std::move(model), std::move(description.second), seed));
+      });
+}
+
+}  // namespace dcm::trainer

@@ -1,0 +1,97 @@
+// Training the Deep Context Maps model (and its ablations, the paper's S-GAN
+// rows): alternating discriminator and generator steps per batch with Adam,
+// all scenes jointly (one network, one map per scene), model selection by
+// validation ADE, resumable, seeded. This header does not include LibTorch.
+#ifndef DCM_TRAINER_TRAIN_H_
+#define DCM_TRAINER_TRAIN_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "predictor/model_config.h"
+#include "trainer/evaluate.h"
+#include "trainer/training_data.h"
+
+namespace dcm::trainer {
+
+struct TrainOptions {
+  predictor::ModelConfig model;
+  // Passes over the training windows. Default: 200 (the paper).
+  int epochs = 200;
+  // Windows per batch (all their agents together). Default: 32 (the paper).
+  int batch_size = 32;
+  // Adam learning rates. Default: 5e-3 for both (the paper).
+  double g_learning_rate = 5e-3;
+  double d_learning_rate = 5e-3;
+  // Clip the generator's / discriminator's gradient norm; 0 = no clipping.
+  double g_clip = 0.0;
+  double d_clip = 0.0;
+  // Seed of everything random (initialisation, batch order, noise, patches).
+  uint64_t seed = 1;
+  // LibTorch intra-op threads. Default 1: the model's tensors are small, and
+  // on this 2-core machine 2 OpenMP threads were up to 16x slower whenever
+  // another process was busy (see README, "Measured figures").
+  int threads = 1;
+  // Directory for the training state (resume), the best model, the loss
+  // history and the loss curves. Required.
+  std::string out_dir;
+  // Continue from out_dir/state if present (else start fresh).
+  bool resume = false;
+  // Stop after the epoch during which this many seconds have passed since
+  // the start; 0 = no limit. The result says whether it stopped early.
+  double time_limit_seconds = 0;
+  // Print a progress bar per epoch (on stderr) when true.
+  bool progress = true;
+  // Name used in logs and files (e.g. "ours").
+  std::string run_name = "model";
+};
+
+// One epoch's means and the validation errors after it (pixels).
+struct EpochStats {
+  int epoch = 0;
+  double d_loss = 0, g_total = 0, g_score = 0, g_traj = 0;
+  double image = 0, labels = 0, sparsity = 0;
+  double val_ade = 0, val_fde = 0;
+  double seconds = 0;
+  int64_t windows = 0;
+};
+
+struct TrainResult {
+  std::vector<EpochStats> history;
+  int best_epoch = -1;
+  double best_val_ade = 0, best_val_fde = 0;
+  // out_dir/best: the selected model (networks, maps, model.json).
+  std::string best_dir;
+  bool stopped_early = false;
+  double seconds = 0;
+};
+
+// Trains on the train split of `scenes` and selects by the unweighted mean
+// over scenes of the validation ADE (single sample). Writes out_dir/state
+// every epoch, out_dir/best on improvement, out_dir/history.json and
+// out_dir/loss_curves.png.
+absl::StatusOr<TrainResult> Train(const std::vector<SceneTrainingData>& scenes,
+                                  const TrainOptions& options);
+
+// Loads the model saved in `model_dir` (a TrainResult::best_dir) as a
+// WindowPredictor for the evaluation harness. It predicts scenes by name;
+// a scene it was not trained on is an error.
+absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
+    const std::string& model_dir, const std::string& name, int threads,
+    uint64_t seed);
+
+// Writes per scene of the model in `model_dir`: <scene>_map_pca.png (first
+// three principal components of the map as RGB), <scene>_map_labels.png
+// (decoded walkable / obstacle scores) and <scene>_map_image.png (decoded
+// reference image), into `out_dir`. No-op for a model without maps.
+absl::Status RenderLearnedMaps(const std::string& model_dir,
+                               const std::string& out_dir);
+
+}  // namespace dcm::trainer
+
+#endif  // DCM_TRAINER_TRAIN_H_

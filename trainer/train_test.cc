@@ -1,0 +1,187 @@
+// Training end to end on a small synthetic scene: reproducible, resumable,
+// checkpoints that round-trip and publish, corrupt checkpoints refused.
+#include "trainer/train.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "predictor/model_config.h"
+#include "store/store.h"
+#include "synth/synth.h"
+#include "trainer/dataset.h"
+#include "trainer/publish.h"
+#include "trainer/scene_spec.h"
+#include "trainer/test_util.h"
+
+namespace dcm::trainer {
+namespace {
+
+// One small synthetic scene, prepared once for the whole suite.
+class TrainTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new std::string(testing::FreshTempDir("train_test"));
+    synth::Options options;
+    options.seed = 5;
+    options.num_frames = 500;
+    ASSERT_TRUE(synth::WriteScene(options, *dir_ + "/data").ok());
+    auto specs = ReadSceneFile(*dir_ + "/data/scenes.json");
+    ASSERT_TRUE(specs.ok()) << specs.status();
+    auto scene = LoadScene(specs->front(), *dir_ + "/data");
+    ASSERT_TRUE(scene.ok()) << scene.status();
+    scene_ = new SceneData(std::move(*scene));
+    auto prepared = PrepareScene(*scene_, *dir_ + "/data", PrepareOptions{});
+    ASSERT_TRUE(prepared.ok()) << prepared.status();
+    training_ = new std::vector<SceneTrainingData>{std::move(*prepared)};
+  }
+  static void TearDownTestSuite() {
+    delete training_;
+    delete scene_;
+    std::filesystem::remove_all(*dir_);
+    delete dir_;
+  }
+
+  static TrainOptions SmallRun(const std::string& name, int epochs) {
+    TrainOptions options;
+    auto config = predictor::ModelConfigForRow("ours");
+    EXPECT_TRUE(config.ok());
+    options.model = *config;
+    options.model.resnet_base_width = 8;
+    options.model.aux_patches_per_scene = 1;
+    options.epochs = epochs;
+    options.batch_size = 16;
+    options.seed = 11;
+    options.progress = false;
+    options.out_dir = *dir_ + "/" + name;
+    options.run_name = name;
+    return options;
+  }
+
+  static std::string* dir_;
+  static SceneData* scene_;
+  static std::vector<SceneTrainingData>* training_;
+};
+std::string* TrainTest::dir_ = nullptr;
+SceneData* TrainTest::scene_ = nullptr;
+std::vector<SceneTrainingData>* TrainTest::training_ = nullptr;
+
+TEST_F(TrainTest, TrainsSelectsByValidationAndWritesItsFiles) {
+  auto result = Train(*training_, SmallRun("basic", 2));
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->history.size(), 2u);
+  for (const EpochStats& e : result->history) {
+    EXPECT_TRUE(std::isfinite(e.g_total) && std::isfinite(e.d_loss));
+    EXPECT_GT(e.val_ade, 0);
+    EXPECT_GT(e.image, 0);  // The map terms are active.
+    EXPECT_GT(e.labels, 0);
+  }
+  const double best =
+      std::min(result->history[0].val_ade, result->history[1].val_ade);
+  EXPECT_DOUBLE_EQ(result->best_val_ade, best);
+  for (const char* f :
+       {"best/generator.pt", "best/model.json", "best/maps/0/map.pt",
+        "history.json", "loss_curves.png", "state/state.json"}) {
+    EXPECT_TRUE(std::filesystem::exists(result->best_dir + "/../" + f)) << f;
+  }
+}
+
+TEST_F(TrainTest, SameSeedSameModelAndResumeEqualsUninterrupted) {
+  auto straight = Train(*training_, SmallRun("straight", 2));
+  ASSERT_TRUE(straight.ok()) << straight.status();
+  auto again = Train(*training_, SmallRun("again", 2));
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(straight->history[1].val_ade, again->history[1].val_ade);
+  EXPECT_EQ(straight->history[1].g_total, again->history[1].g_total);
+  // One epoch, then resume to two: the same numbers as two in a row.
+  TrainOptions first = SmallRun("resumed", 1);
+  ASSERT_TRUE(Train(*training_, first).ok());
+  TrainOptions second = SmallRun("resumed", 2);
+  second.resume = true;
+  auto resumed = Train(*training_, second);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  ASSERT_EQ(resumed->history.size(), 2u);
+  EXPECT_DOUBLE_EQ(resumed->history[1].val_ade, straight->history[1].val_ade);
+  EXPECT_DOUBLE_EQ(resumed->history[1].g_total, straight->history[1].g_total);
+}
+
+TEST_F(TrainTest, SavedModelPredictsLikeItsValidationAndPublishes) {
+  auto result = Train(*training_, SmallRun("saved", 1));
+  ASSERT_TRUE(result.ok()) << result.status();
+  auto a = LoadLearnedPredictor(result->best_dir, "ours", 1, 3);
+  auto b = LoadLearnedPredictor(result->best_dir, "ours", 1, 3);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  const Window& w = training_->front().windows[2].front();
+  std::vector<std::vector<Point2>> observed;
+  for (const AgentWindow& agent : w.agents) {
+    observed.emplace_back(agent.pixel.begin(), agent.pixel.begin() + 10);
+  }
+  auto pa = (*a)->Predict(*scene_, observed, 8, 3);
+  auto pb = (*b)->Predict(*scene_, observed, 8, 3);
+  ASSERT_TRUE(pa.ok()) << pa.status();
+  ASSERT_TRUE(pb.ok());
+  ASSERT_EQ(pa->size(), 3u);
+  ASSERT_EQ((*pa)[0].size(), w.agents.size());
+  EXPECT_EQ((*pa)[2][0], (*pb)[2][0]);  // Same checkpoint + seed: same samples.
+  EXPECT_NE((*pa)[0][0], (*pa)[1][0]);  // Samples differ (noise).
+
+  const std::string store_dir = *dir_ + "/store";
+  auto published =
+      PublishModel(result->best_dir, store_dir, {{"note", "test"}});
+  ASSERT_TRUE(published.ok()) << published.status();
+  auto store = store::CheckpointStore::Create({.root = store_dir});
+  ASSERT_TRUE(store.ok());
+  auto weights =
+      (*store)->OpenVersion(store::Kind::kWeights, "", published->weights);
+  ASSERT_TRUE(weights.ok()) << weights.status();
+  EXPECT_EQ(weights->manifest.metadata["note"], "test");
+  EXPECT_TRUE(weights->manifest.metadata.contains("model_config"));
+  EXPECT_TRUE(weights->manifest.metadata.contains("source_commit"));
+  ASSERT_EQ(published->maps.count("synth"), 1u);
+  EXPECT_TRUE(
+      (*store)
+          ->OpenVersion(store::Kind::kMap, "synth", published->maps.at("synth"))
+          .ok());
+  // A second publication is the next version.
+  auto second = PublishModel(result->best_dir, store_dir, {});
+  ASSERT_TRUE(second.ok());
+  EXPECT_EQ(second->weights, published->weights + 1);
+}
+
+TEST_F(TrainTest, CorruptOrMismatchedCheckpointsFailCleanly) {
+  auto result = Train(*training_, SmallRun("corrupt", 1));
+  ASSERT_TRUE(result.ok()) << result.status();
+  const std::string copy = *dir_ + "/corrupt_copy";
+  std::filesystem::copy(result->best_dir, copy,
+                        std::filesystem::copy_options::recursive);
+  // Truncate the generator's weights.
+  const std::string generator = copy + "/generator.pt";
+  std::filesystem::resize_file(generator,
+                               std::filesystem::file_size(generator) / 2);
+  auto truncated = LoadLearnedPredictor(copy, "ours", 1, 1);
+  EXPECT_FALSE(truncated.ok());
+  EXPECT_NE(truncated.status().message().find("generator.pt"),
+            std::string::npos)
+      << truncated.status();
+  // A map of another size: the scene list says 240 x 320.
+  std::filesystem::copy(result->best_dir, copy + "2",
+                        std::filesystem::copy_options::recursive);
+  std::string json;
+  {
+    std::ifstream in(copy + "2/model.json");
+    json.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const size_t at = json.find("\"height\": 240");
+  ASSERT_NE(at, std::string::npos) << json;
+  json.replace(at, 13, "\"height\": 200");
+  std::ofstream(copy + "2/model.json") << json;
+  auto mismatched = LoadLearnedPredictor(copy + "2", "ours", 1, 1);
+  EXPECT_FALSE(mismatched.ok());
+  EXPECT_NE(mismatched.status().message().find("map"), std::string::npos)
+      << mismatched.status();
+}
+
+}  // namespace
+}  // namespace dcm::trainer
