@@ -153,6 +153,19 @@ torch::Tensor PoolHiddenNetImpl::forward(const torch::Tensor& hidden,
                       /*include_self=*/false);
 }
 
+namespace {
+
+// The paper's MapDecoder_P sizes ([7, 5, 10] pixelwise features), shared by
+// the generator and the discriminator (each has its own instance).
+MapDecoderPOptions MapDecoderOptions(const ModelConfig& c) {
+  return MapDecoderPOptions{.map_features = c.map_features,
+                            .patch_size = c.patch_size,
+                            .channels = {7, 5, 10},
+                            .embedding_dim = c.map_embedding_dim};
+}
+
+}  // namespace
+
 // ---------------------------------------------------------------------------
 TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
     : config_(config) {
@@ -161,12 +174,8 @@ TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
       register_module("enc_embedding", nn::Linear(2, c.embedding_dim));
   int64_t enc_in = c.embedding_dim;
   if (c.use_maps) {
-    map_decoder_ = register_module(
-        "map_decoder",
-        MapDecoderP(MapDecoderPOptions{.map_features = c.map_features,
-                                       .patch_size = c.patch_size,
-                                       .channels = {7, 5, 10},
-                                       .embedding_dim = c.map_embedding_dim}));
+    map_decoder_ =
+        register_module("map_decoder", MapDecoderP(MapDecoderOptions(c)));
     enc_in += c.map_embedding_dim;
   }
   encoder_ = register_module(
@@ -262,12 +271,8 @@ TrajectoryDiscriminatorImpl::TrajectoryDiscriminatorImpl(
       register_module("embedding", nn::Linear(2, c.disc_embedding_dim));
   int64_t enc_in = c.disc_embedding_dim;
   if (c.use_maps) {
-    map_decoder_ = register_module(
-        "map_decoder",
-        MapDecoderP(MapDecoderPOptions{.map_features = c.map_features,
-                                       .patch_size = c.patch_size,
-                                       .channels = {7, 5, 10},
-                                       .embedding_dim = c.map_embedding_dim}));
+    map_decoder_ =
+        register_module("map_decoder", MapDecoderP(MapDecoderOptions(c)));
     enc_in += c.map_embedding_dim;
   }
   encoder_ = register_module("encoder",

@@ -202,6 +202,11 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
     RETURN_IF_ERROR(synth::WriteScene(scene, root));
     learned.scenes = {
         .data_root = root, .scene_file = root + "/scenes.json", .only = {}};
+    if (!options.quick_keeps_learned) {
+      learned.train.epochs = 3;
+      learned.resnet_base_width = 16;
+      learned.aux_patches_per_scene = 1;
+    }
     spdlog::info("quick: synthetic scene (seed {}) in {}", options.synth_seed,
                  root);
   }

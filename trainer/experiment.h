@@ -40,8 +40,11 @@ struct ExperimentOptions {
   SceneSelection scenes;
   std::string out_dir;
   // Generate a synthetic scene under out_dir and train briefly on it
-  // (about a minute in all) instead of the given scenes.
+  // (about two minutes in all) instead of the given scenes. Unless
+  // `quick_keeps_learned` is set, the learned rows then use 3 epochs,
+  // MapEncoder_R stem width 16 and one aux patch per step.
   bool quick = false;
+  bool quick_keeps_learned = false;
   uint64_t synth_seed = 1;
   // Rows of the table, in order.
   std::vector<std::string> rows = {"linear",        "cv",   "sgan",

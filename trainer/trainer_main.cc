@@ -27,11 +27,13 @@ void AddSceneFlags(CLI::App* cmd, dcm::trainer::SceneSelection* s,
 }
 
 // Flags shared by `train` and `experiment` for the learned models.
-void AddLearnedFlags(CLI::App* cmd, dcm::trainer::TrainCommandOptions* o) {
+// Returns the --epochs option so callers can tell whether it was given.
+CLI::Option* AddLearnedFlags(CLI::App* cmd,
+                             dcm::trainer::TrainCommandOptions* o) {
   auto& t = o->train;
-  cmd->add_option("--epochs", t.epochs, "Training epochs")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  CLI::Option* epochs = cmd->add_option("--epochs", t.epochs, "Training epochs")
+                            ->capture_default_str()
+                            ->check(CLI::PositiveNumber);
   cmd->add_option("--batch-size", t.batch_size, "Windows per batch")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -71,6 +73,7 @@ void AddLearnedFlags(CLI::App* cmd, dcm::trainer::TrainCommandOptions* o) {
   cmd->add_option(
       "--store", o->store_dir,
       "Publish the selected model (Ours) into this checkpoint store");
+  return epochs;
 }
 
 int Fail(const std::string& message) {
@@ -230,7 +233,8 @@ int main(int argc, char** argv) {
       ->add_option("--synth-seed", experiment.synth_seed,
                    "Seed of the --quick scene")
       ->capture_default_str();
-  AddLearnedFlags(experiment_cmd, &experiment.learned);
+  CLI::Option* experiment_epochs =
+      AddLearnedFlags(experiment_cmd, &experiment.learned);
 
   try {
     app.parse(argc, argv);
@@ -257,8 +261,11 @@ int main(int argc, char** argv) {
     if (background_cmd->parsed())
       status = dcm::trainer::RunBackground(background);
     if (train_cmd->parsed()) status = dcm::trainer::RunTrain(train);
-    if (experiment_cmd->parsed())
+    if (experiment_cmd->parsed()) {
+      // --quick's short schedule unless the user set the epochs themselves.
+      experiment.quick_keeps_learned = experiment_epochs->count() > 0;
       status = dcm::trainer::RunExperiment(experiment);
+    }
     if (eval_cmd->parsed()) status = dcm::trainer::RunEval(eval);
   } catch (const std::exception& e) {
     return Fail(e.what());
