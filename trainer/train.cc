@@ -310,7 +310,28 @@ absl::StatusOr<TrainResult> TrainImpl(
     }
   }
 
-  torch::optim::Adam g_opt(model->generator_parameters(),
+  // Two parameter groups for the generator's optimiser: the networks, and
+  // the maps with their own learning rate and weight decay (the maps can
+  // memorise training tracks; see docs/training.md).
+  std::vector<torch::Tensor> map_params, net_params;
+  if (config.use_maps) map_params = model->maps()->parameters();
+  for (const torch::Tensor& p : model->generator_parameters()) {
+    const bool is_map = std::any_of(
+        map_params.begin(), map_params.end(), [&](const torch::Tensor& m) {
+          return m.unsafeGetTensorImpl() == p.unsafeGetTensorImpl();
+        });
+    if (!is_map) net_params.push_back(p);
+  }
+  std::vector<torch::optim::OptimizerParamGroup> g_groups;
+  g_groups.emplace_back(net_params, std::make_unique<torch::optim::AdamOptions>(
+                                        options.g_learning_rate));
+  if (!map_params.empty()) {
+    auto map_options = std::make_unique<torch::optim::AdamOptions>(
+        options.g_learning_rate * options.map_learning_rate_scale);
+    map_options->weight_decay(options.map_weight_decay);
+    g_groups.emplace_back(map_params, std::move(map_options));
+  }
+  torch::optim::Adam g_opt(std::move(g_groups),
                            torch::optim::AdamOptions(options.g_learning_rate));
   torch::optim::Adam d_opt(model->discriminator_parameters(),
                            torch::optim::AdamOptions(options.d_learning_rate));

@@ -28,6 +28,11 @@ struct TrainOptions {
   // Adam learning rates. Default: 5e-3 for both (the paper).
   double g_learning_rate = 5e-3;
   double d_learning_rate = 5e-3;
+  // The maps' learning rate as a multiple of g_learning_rate, and their
+  // (L2, Adam-coupled) weight decay. Default: 1 and 0 (the paper's single
+  // generator optimiser).
+  double map_learning_rate_scale = 1.0;
+  double map_weight_decay = 0.0;
   // Clip the generator's / discriminator's gradient norm; 0 = no clipping.
   double g_clip = 0.0;
   double d_clip = 0.0;

@@ -40,6 +40,12 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--g-lr", t.g_learning_rate,
                   "Generator (and maps) Adam learning rate")
       ->capture_default_str();
+  cmd->add_option("--map-lr-scale", t.map_learning_rate_scale,
+                  "Maps' learning rate as a multiple of --g-lr")
+      ->capture_default_str();
+  cmd->add_option("--map-weight-decay", t.map_weight_decay,
+                  "Maps' weight decay (L2)")
+      ->capture_default_str();
   cmd->add_option("--d-lr", t.d_learning_rate,
                   "Discriminator Adam learning rate")
       ->capture_default_str();
