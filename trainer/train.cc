@@ -24,6 +24,7 @@
 #include "predictor/deep_context_model.h"
 #include "predictor/losses.h"
 #include "trainer/plots.h"
+#include "trainer/train_step.h"
 
 namespace dcm::trainer {
 namespace {
@@ -310,29 +311,9 @@ absl::StatusOr<TrainResult> TrainImpl(
     }
   }
 
-  // Two parameter groups for the generator's optimiser: the networks, and
-  // the maps with their own learning rate and weight decay (the maps can
-  // memorise training tracks; see docs/training.md).
-  std::vector<torch::Tensor> map_params, net_params;
-  if (config.use_maps) map_params = model->maps()->parameters();
-  for (const torch::Tensor& p : model->generator_parameters()) {
-    const bool is_map = std::any_of(
-        map_params.begin(), map_params.end(), [&](const torch::Tensor& m) {
-          return m.unsafeGetTensorImpl() == p.unsafeGetTensorImpl();
-        });
-    if (!is_map) net_params.push_back(p);
-  }
-  std::vector<torch::optim::OptimizerParamGroup> g_groups;
-  g_groups.emplace_back(net_params, std::make_unique<torch::optim::AdamOptions>(
-                                        options.g_learning_rate));
-  if (!map_params.empty()) {
-    auto map_options = std::make_unique<torch::optim::AdamOptions>(
-        options.g_learning_rate * options.map_learning_rate_scale);
-    map_options->weight_decay(options.map_weight_decay);
-    g_groups.emplace_back(map_params, std::move(map_options));
-  }
-  torch::optim::Adam g_opt(std::move(g_groups),
-                           torch::optim::AdamOptions(options.g_learning_rate));
+  std::unique_ptr<torch::optim::Adam> g_opt = MakeGeneratorOptimizer(
+      *model, options.g_learning_rate, options.map_learning_rate_scale,
+      options.map_weight_decay);
   torch::optim::Adam d_opt(model->discriminator_parameters(),
                            torch::optim::AdamOptions(options.d_learning_rate));
 
@@ -347,7 +328,7 @@ absl::StatusOr<TrainResult> TrainImpl(
                      ReadFileToString(state_dir + "/state.json"));
     const nlohmann::json state = nlohmann::json::parse(text);
     RETURN_IF_ERROR(model->Load(state_dir + "/model"));
-    torch::load(g_opt, state_dir + "/g_opt.pt");
+    torch::load(*g_opt, state_dir + "/g_opt.pt");
     torch::load(d_opt, state_dir + "/d_opt.pt");
     result.history = HistoryFromJson(state["history"]);
     result.best_epoch = state.value("best_epoch", -1);
@@ -387,82 +368,16 @@ absl::StatusOr<TrainResult> TrainImpl(
       const TrajectoryBatch batch =
           BuildBatch(refs, scales, config.obs_len, config.pred_len,
                      /*observed_only=*/false);
-      predictor::ContextMapsImpl* maps = model->maps_or_null();
-
-      // Discriminator step: the maps enter D detached and G runs without
-      // gradient, so only D changes.
-      torch::Tensor fake_rel;
-      {
-        torch::NoGradGuard no_grad;
-        fake_rel = model->generator()->forward(batch, maps);
-      }
-      const torch::Tensor real_logits = model->discriminator()->forward(
-          predictor::FullRealAbs(batch), predictor::FullRealRel(batch), batch,
-          maps);
-      const torch::Tensor fake_logits = model->discriminator()->forward(
-          predictor::FullFakeAbs(batch, fake_rel),
-          predictor::FullFakeRel(batch, fake_rel), batch, maps);
-      const torch::Tensor d_loss =
-          predictor::DiscriminatorLoss(real_logits, fake_logits, config);
-      d_opt.zero_grad();
-      d_loss.backward();
-      if (options.d_clip > 0) {
-        torch::nn::utils::clip_grad_norm_(model->discriminator_parameters(),
-                                          options.d_clip);
-      }
-      d_opt.step();
-
-      // Generator step (with maps and the auxiliary map losses).
-      g_opt.zero_grad();
-      torch::Tensor traj;
-      torch::Tensor pred_rel;
-      if (config.best_k > 1) {
-        std::vector<torch::Tensor> samples;
-        for (int k = 0; k < config.best_k; ++k) {
-          samples.push_back(model->generator()->forward(batch, maps));
-        }
-        pred_rel = samples.back();
-        traj = predictor::VarietyL2Loss(torch::stack(samples), batch.pred_rel,
-                                        batch.scale, batch.seq_start_end,
-                                        config.traj_loss_in_pixels);
-      } else {
-        pred_rel = model->generator()->forward(batch, maps);
-        traj = predictor::TrajectoryL2Loss(
-            pred_rel, batch.pred_rel, batch.scale, config.traj_loss_in_pixels);
-      }
-      const torch::Tensor g_logits = model->discriminator()->forward(
-          predictor::FullFakeAbs(batch, pred_rel),
-          predictor::FullFakeRel(batch, pred_rel), batch, maps);
-      const torch::Tensor score =
-          predictor::GeneratorAdversarialLoss(g_logits, config);
-      predictor::AuxLosses aux_losses;
-      if (config.use_maps) {
-        for (auto& a : aux) {
-          a.corners = predictor::SampleAuxCorners(
-              a.image.size(1), a.image.size(2), config.aux_patch_size,
-              config.aux_patches_per_scene, aux_generator);
-        }
-        aux_losses = model->auxiliary()->forward(*model->maps(), aux);
-      }
-      const predictor::GeneratorLossTerms terms =
-          predictor::TotalGeneratorLoss(config, aux_losses, score, traj);
-      terms.total.backward();
-      if (options.g_clip > 0) {
-        torch::nn::utils::clip_grad_norm_(model->generator_parameters(),
-                                          options.g_clip);
-      }
-      g_opt.step();
-
-      const auto value = [](const torch::Tensor& t) {
-        return t.defined() ? t.item<double>() : 0.0;
-      };
-      stats.d_loss += d_loss.item<double>();
-      stats.g_total += terms.total.item<double>();
-      stats.g_score += value(terms.score);
-      stats.g_traj += value(terms.traj);
-      stats.image += value(terms.image);
-      stats.labels += value(terms.labels);
-      stats.sparsity += value(terms.sparsity);
+      const StepLosses losses =
+          TrainStep(*model, batch, aux, aux_generator, *g_opt, d_opt,
+                    options.g_clip, options.d_clip);
+      stats.d_loss += losses.d_loss;
+      stats.g_total += losses.g_total;
+      stats.g_score += losses.g_score;
+      stats.g_traj += losses.g_traj;
+      stats.image += losses.image;
+      stats.labels += losses.labels;
+      stats.sparsity += losses.sparsity;
       stats.windows += static_cast<int64_t>(refs.size());
       ShowProgress(options, epoch, b + 1, num_batches, stats.d_loss / (b + 1),
                    stats.g_total / (b + 1), epoch_start);
@@ -504,7 +419,7 @@ absl::StatusOr<TrainResult> TrainImpl(
 
     // Resumable state after every epoch.
     RETURN_IF_ERROR(model->Save(state_dir + "/model"));
-    torch::save(g_opt, state_dir + "/g_opt.pt");
+    torch::save(*g_opt, state_dir + "/g_opt.pt");
     torch::save(d_opt, state_dir + "/d_opt.pt");
     const nlohmann::json state = {{"epoch", epoch},
                                   {"best_epoch", result.best_epoch},
@@ -687,6 +602,118 @@ absl::Status RenderLearnedMapsImpl(const std::string& model_dir,
 }
 
 }  // namespace
+
+std::unique_ptr<torch::optim::Adam> MakeGeneratorOptimizer(
+    DeepContextModel& model, double learning_rate,
+    double map_learning_rate_scale, double map_weight_decay) {
+  // The maps can memorise training tracks, so they get their own group
+  // (docs/training.md).
+  std::vector<torch::Tensor> map_params, net_params;
+  if (model.config().use_maps) map_params = model.maps()->parameters();
+  for (const torch::Tensor& p : model.generator_parameters()) {
+    const bool is_map = std::any_of(
+        map_params.begin(), map_params.end(), [&](const torch::Tensor& m) {
+          return m.unsafeGetTensorImpl() == p.unsafeGetTensorImpl();
+        });
+    if (!is_map) net_params.push_back(p);
+  }
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  groups.emplace_back(
+      net_params, std::make_unique<torch::optim::AdamOptions>(learning_rate));
+  if (!map_params.empty()) {
+    auto map_options = std::make_unique<torch::optim::AdamOptions>(
+        learning_rate * map_learning_rate_scale);
+    map_options->weight_decay(map_weight_decay);
+    groups.emplace_back(map_params, std::move(map_options));
+  }
+  return std::make_unique<torch::optim::Adam>(
+      std::move(groups), torch::optim::AdamOptions(learning_rate));
+}
+
+StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
+                     std::vector<predictor::SceneAuxInputs>& aux,
+                     at::Generator& aux_generator,
+                     torch::optim::Optimizer& g_opt,
+                     torch::optim::Optimizer& d_opt, double g_clip,
+                     double d_clip) {
+  const ModelConfig& config = model.config();
+  predictor::ContextMapsImpl* maps = model.maps_or_null();
+
+  // Discriminator step: the maps enter D detached and G runs without
+  // gradient, so only D changes.
+  torch::Tensor fake_rel;
+  {
+    torch::NoGradGuard no_grad;
+    fake_rel = model.generator()->forward(batch, maps);
+  }
+  const torch::Tensor real_logits = model.discriminator()->forward(
+      predictor::FullRealAbs(batch), predictor::FullRealRel(batch), batch,
+      maps);
+  const torch::Tensor fake_logits = model.discriminator()->forward(
+      predictor::FullFakeAbs(batch, fake_rel),
+      predictor::FullFakeRel(batch, fake_rel), batch, maps);
+  const torch::Tensor d_loss =
+      predictor::DiscriminatorLoss(real_logits, fake_logits, config);
+  d_opt.zero_grad();
+  d_loss.backward();
+  if (d_clip > 0) {
+    torch::nn::utils::clip_grad_norm_(model.discriminator_parameters(), d_clip);
+  }
+  d_opt.step();
+
+  // Generator step (with maps and the auxiliary map losses).
+  g_opt.zero_grad();
+  torch::Tensor traj;
+  torch::Tensor pred_rel;
+  if (config.best_k > 1) {
+    std::vector<torch::Tensor> samples;
+    for (int k = 0; k < config.best_k; ++k) {
+      samples.push_back(model.generator()->forward(batch, maps));
+    }
+    pred_rel = samples.back();
+    traj = predictor::VarietyL2Loss(torch::stack(samples), batch.pred_rel,
+                                    batch.scale, batch.seq_start_end,
+                                    config.traj_loss_in_pixels);
+  } else {
+    pred_rel = model.generator()->forward(batch, maps);
+    traj = predictor::TrajectoryL2Loss(pred_rel, batch.pred_rel, batch.scale,
+                                       config.traj_loss_in_pixels);
+  }
+  const torch::Tensor g_logits = model.discriminator()->forward(
+      predictor::FullFakeAbs(batch, pred_rel),
+      predictor::FullFakeRel(batch, pred_rel), batch, maps);
+  const torch::Tensor score =
+      predictor::GeneratorAdversarialLoss(g_logits, config);
+  predictor::AuxLosses aux_losses;
+  if (config.use_maps) {
+    for (auto& a : aux) {
+      a.corners = predictor::SampleAuxCorners(
+          a.image.size(1), a.image.size(2), config.aux_patch_size,
+          config.aux_patches_per_scene, aux_generator);
+    }
+    aux_losses = model.auxiliary()->forward(*model.maps(), aux);
+  }
+  const predictor::GeneratorLossTerms terms =
+      predictor::TotalGeneratorLoss(config, aux_losses, score, traj);
+  terms.total.backward();
+  if (g_clip > 0) {
+    torch::nn::utils::clip_grad_norm_(model.generator_parameters(), g_clip);
+  }
+  g_opt.step();
+
+  const auto value = [](const torch::Tensor& t) {
+    return t.defined() ? t.item<double>() : 0.0;
+  };
+  StepLosses losses;
+  losses.d_loss = d_loss.item<double>();
+  losses.g_total = terms.total.item<double>();
+  losses.g_score = value(terms.score);
+  losses.g_traj = value(terms.traj);
+  losses.image = value(terms.image);
+  losses.labels = value(terms.labels);
+  losses.sparsity = value(terms.sparsity);
+  return losses;
+}
 
 absl::Status RenderLearnedMaps(const std::string& model_dir,
                                const std::string& out_dir) {

@@ -1,0 +1,45 @@
+// One training update of the Deep Context Maps model, shared by the
+// training loop (train.cc) and the benchmark (bench/). Includes LibTorch:
+// keep it out of headers that do not need it. Throws c10::Error on bad
+// input (callers catch at their boundary).
+#ifndef DCM_TRAINER_TRAIN_STEP_H_
+#define DCM_TRAINER_TRAIN_STEP_H_
+
+#include <memory>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "predictor/context_maps.h"
+#include "predictor/deep_context_model.h"
+#include "predictor/map_auxiliary.h"
+
+namespace dcm::trainer {
+
+// The unweighted loss terms of one step (0 for inactive terms).
+struct StepLosses {
+  double d_loss = 0, g_total = 0, g_score = 0, g_traj = 0;
+  double image = 0, labels = 0, sparsity = 0;
+};
+
+// Returns Adam over the generator's parameters in two groups: the networks
+// at `learning_rate`, and (with maps) the maps at learning_rate *
+// map_learning_rate_scale with `map_weight_decay`.
+std::unique_ptr<torch::optim::Adam> MakeGeneratorOptimizer(predictor::DeepContextModel& model,
+                                                           double learning_rate,
+                                                           double map_learning_rate_scale,
+                                                           double map_weight_decay);
+
+// One discriminator step then one generator step on `batch` (the paper's
+// alternation). The generator runs without gradient in the D step and the
+// maps enter D detached, so the D step changes D only. With maps, fresh
+// auxiliary patch corners are drawn into `aux` from `aux_generator`.
+// Gradient norms are clipped when the clips are > 0.
+StepLosses TrainStep(predictor::DeepContextModel& model, const predictor::TrajectoryBatch& batch,
+                     std::vector<predictor::SceneAuxInputs>& aux, at::Generator& aux_generator,
+                     torch::optim::Optimizer& g_opt, torch::optim::Optimizer& d_opt,
+                     double g_clip, double d_clip);
+
+}  // namespace dcm::trainer
+
+#endif  // DCM_TRAINER_TRAIN_STEP_H_
