@@ -7,4 +7,4 @@ dcm_add_test(NAME real_data_test
 dcm_add_test(NAME dcm_train_cli_test
   SOURCES dcm_train_cli_test.cc
   DEPS dcm::opencv nlohmann_json::nlohmann_json)
-add_dependencies(dcm_train_cli_test dcm-train)
+add_dependencies(dcm_train_cli_test dcm-train dcm-bench)

@@ -2,6 +2,7 @@
 // arguments, and the synthetic scene through summary, eval and render.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -190,6 +191,24 @@ TEST_F(DcmTrainCliTest, SameSeedGivesTheSameBytes) {
     EXPECT_FALSE(sa.empty()) << f;
     EXPECT_EQ(sa, sb) << f;
   }
+}
+
+}  // namespace
+}  // namespace dcm
+
+namespace dcm {
+namespace {
+
+TEST(DcmBenchCliTest, HelpWorksAndBadArgumentsGiveOneLine) {
+  const testing::CommandResult help =
+      testing::RunCommand(testing::BinaryPath("dcm-bench") + " model --help");
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.out.find("--threads"), std::string::npos);
+  const testing::CommandResult bad = testing::RunCommand(
+      testing::BinaryPath("dcm-bench") + " model --train-steps 0");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_EQ(bad.err.rfind("dcm-bench: error: ", 0), 0u) << bad.err;
+  EXPECT_EQ(std::count(bad.err.begin(), bad.err.end(), '\n'), 1) << bad.err;
 }
 
 }  // namespace
