@@ -14,6 +14,7 @@
 #include "common/status.h"
 #include "predictor/deep_context_model.h"
 #include "predictor/model_config.h"
+#include "predictor/torch_call.h"
 #include "trainer/train_step.h"
 
 namespace dcm::bench {
@@ -95,8 +96,8 @@ std::string BlasInfo() {
 
 }  // namespace
 
-absl::Status RunModelBench(const ModelBenchOptions& options) {
-  try {
+static absl::Status RunModelBenchImpl(const ModelBenchOptions& options) {
+  {
     nlohmann::json results = nlohmann::json::array();
     std::string table =
         "| row | threads | train step median (s) | windows/s | s per epoch "
@@ -199,11 +200,12 @@ absl::Status RunModelBench(const ModelBenchOptions& options) {
         json_path + ".json",
         nlohmann::json{{"blas", BlasInfo()}, {"results", results}}.dump(2) +
             "\n");
-  } catch (const c10::Error& e) {
-    return absl::InternalError(e.what_without_backtrace());
-  } catch (const std::exception& e) {
-    return absl::InternalError(e.what());
   }
+}
+
+absl::Status RunModelBench(const ModelBenchOptions& options) {
+  return predictor::TorchCall("dcm-bench model",
+                              [&] { return RunModelBenchImpl(options); });
 }
 
 }  // namespace dcm::bench

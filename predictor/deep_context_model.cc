@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "predictor/torch_call.h"
 
 namespace dcm::predictor {
 namespace {
@@ -30,18 +31,10 @@ std::string Key(const std::string& name) {
   return absl::StrReplaceAll(name, {{".", "__"}});
 }
 
-// Runs `f` (returning absl::Status) and turns LibTorch / std exceptions into
-// `code` errors prefixed with `what`. The one exception boundary of this file.
+// TorchCall with the error code first, as this file's call sites read.
 template <typename Fn>
 absl::Status Guard(absl::StatusCode code, const std::string& what, Fn&& f) {
-  try {
-    return f();
-  } catch (const c10::Error& e) {
-    return absl::Status(code,
-                        absl::StrCat(what, ": ", e.what_without_backtrace()));
-  } catch (const std::exception& e) {
-    return absl::Status(code, absl::StrCat(what, ": ", e.what()));
-  }
+  return TorchCall(what, std::forward<Fn>(f), code);
 }
 
 absl::Status EnsureParent(const std::string& file) {

@@ -23,6 +23,7 @@
 #include "maps/render.h"
 #include "predictor/deep_context_model.h"
 #include "predictor/losses.h"
+#include "predictor/torch_call.h"
 #include "trainer/plots.h"
 #include "trainer/train_step.h"
 
@@ -31,25 +32,13 @@ namespace {
 
 using predictor::DeepContextModel;
 using predictor::ModelConfig;
+using predictor::TorchCall;
 using predictor::TrajectoryBatch;
 
 using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-// Runs `f`, turning LibTorch (and other) exceptions into INTERNAL.
-template <typename F>
-auto TorchCall(const char* what, F&& f) -> decltype(f()) {
-  try {
-    return f();
-  } catch (const c10::Error& e) {
-    return absl::InternalError(
-        absl::StrCat(what, ": ", e.what_without_backtrace()));
-  } catch (const std::exception& e) {
-    return absl::InternalError(absl::StrCat(what, ": ", e.what()));
-  }
 }
 
 // A window together with the model's index of its scene.
@@ -151,7 +140,7 @@ absl::StatusOr<std::pair<ModelConfig, std::vector<SavedScene>>> ReadModelJson(
 
 // Single-sample ADE / FDE (pixels) of `model` on the windows of one split,
 // per scene, in chunks.
-std::vector<std::pair<double, double>> Validate(
+absl::StatusOr<std::vector<std::pair<double, double>>> Validate(
     DeepContextModel& model, const std::vector<SceneTrainingData>& scenes,
     const std::vector<double>& scales, Split split, at::Generator& generator) {
   std::vector<std::pair<double, double>> errors;
@@ -169,8 +158,7 @@ std::vector<std::pair<double, double>> Validate(
           BuildBatch(refs, scales, config.obs_len, config.pred_len,
                      /*observed_only=*/false);
       auto pred = model.Predict(batch, 1, generator);
-      if (!pred.ok())
-        throw std::runtime_error(std::string(pred.status().message()));
+      if (!pred.ok()) return pred.status();
       const torch::Tensor dist =
           (pred->select(0, 0) - batch.pred_abs).norm(2, -1);  // [P, B]
       ade_sum += dist.sum().item<double>();
@@ -390,8 +378,8 @@ absl::StatusOr<TrainResult> TrainImpl(
 
     model->train(false);
     at::Generator val_generator = at::detail::createCPUGenerator(options.seed);
-    const auto val =
-        Validate(*model, scenes, scales, Split::kVal, val_generator);
+    ASSIGN_OR_RETURN(const auto val, Validate(*model, scenes, scales,
+                                              Split::kVal, val_generator));
     for (const auto& [ade, fde] : val) {
       stats.val_ade += ade / static_cast<double>(val.size());
       stats.val_fde += fde / static_cast<double>(val.size());
