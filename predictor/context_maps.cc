@@ -127,6 +127,11 @@ absl::Status ValidateBatch(const TrajectoryBatch& b, int obs_len, int pred_len,
     if (!(b.scale > 0).all().item<bool>()) {
       return absl::InvalidArgumentError("batch.scale must be > 0");
     }
+    if (b.patch_offset.defined() &&
+        !(s = CheckTensor("patch_offset", b.patch_offset, {obs_len, n, 2},
+                          torch::kFloat))
+             .ok())
+      return s;
     if (num_scenes >= 0) {
       if (b.scene.min().item<int64_t>() < 0 ||
           b.scene.max().item<int64_t>() >= num_scenes) {

@@ -36,6 +36,11 @@ struct TrajectoryBatch {
   // [S, 2] int64, the agents of window s are rows [start, end); windows are
   // contiguous, in order, cover [0, B) and have >= 1 agent.
   torch::Tensor seq_start_end;
+  // Optional [O, B, 2] float32 pixels added to obs_abs where the generator
+  // reads its map patches, and nowhere else (pooling, the discriminator and
+  // the outputs use obs_abs). The trainer's patch jitter
+  // (ModelConfig::patch_jitter_px) fills it; undefined = none.
+  torch::Tensor patch_offset;
 
   int64_t num_agents() const { return obs_abs.size(1); }
   int64_t num_windows() const { return seq_start_end.size(0); }

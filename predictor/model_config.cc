@@ -28,9 +28,11 @@ namespace {
   X(disc_pooling, bool)            \
   X(use_maps, bool)                \
   X(use_labels, bool)              \
+  X(residual_decoder, bool)        \
   X(map_features, int)             \
   X(map_init_std, double)          \
   X(patch_size, int)               \
+  X(patch_jitter_px, double)       \
   X(map_embedding_dim, int)        \
   X(aux_patch_size, int)           \
   X(aux_patches_per_scene, int)    \
@@ -125,6 +127,8 @@ absl::Status ValidateModelConfig(const ModelConfig& c) {
             c.aux_patch_size));
   }
   if (!(c.map_init_std >= 0.0)) return Bad("map_init_std", "must be >= 0");
+  if (!(c.patch_jitter_px >= 0.0))
+    return Bad("patch_jitter_px", "must be >= 0");
   if (c.use_labels && !c.use_maps)
     return Bad("use_labels", "requires use_maps");
   struct W {
@@ -156,6 +160,8 @@ absl::StatusOr<ModelConfig> ModelConfigFromJson(const nlohmann::json& j) {
         "model config: expected a JSON object, got " + j.dump());
   }
   ModelConfig c;
+  // Configs written before the residual decoder existed meant SGAN's.
+  if (!j.contains("residual_decoder")) c.residual_decoder = false;
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string& key = it.key();
     bool known = false;

@@ -51,6 +51,12 @@ struct ModelConfig {
   NoiseMix noise_mix = NoiseMix::kGlobal;
   // Social pooling (PoolHiddenNet, once after the encoder) in the generator.
   bool use_pooling = true;
+  // true: every decoder step outputs a change of the previous step's
+  // displacement (step_k = step_{k-1} + hidden2pos(h_k), step_0 = the last
+  // observed displacement) and hidden2pos starts at zero, so an untrained
+  // generator predicts constant velocity and training learns the deviations
+  // from it (docs/model.md). false: SGAN's step_k = hidden2pos(h_k).
+  bool residual_decoder = true;
 
   // ---- Discriminator (released sgan-p: 'global' D with hidden 48). ----
   int disc_embedding_dim = 16;
@@ -72,6 +78,12 @@ struct ModelConfig {
   double map_init_std = 0.1;
   // Side of the square patch C_{i,t} read at each position (pixels).
   int patch_size = 10;
+  // Training only: the generator reads each observed step's patch at the
+  // position plus N(0, patch_jitter_px^2) pixels per axis (the trainer draws
+  // it; inference reads the exact positions). Not in the paper: without it
+  // the maps memorise the training tracks pixel by pixel (docs/training.md).
+  // 0 = off (the paper).
+  double patch_jitter_px = 0;
   // Size of MapDecoder_P's output e_m (concatenated with e_t).
   int map_embedding_dim = 16;
   // Random patches per scene for L_image / L_labels / L_sparsity, and their
@@ -111,7 +123,9 @@ absl::Status ValidateModelConfig(const ModelConfig& config);
 // "global"/"per_agent").
 nlohmann::json ModelConfigToJson(const ModelConfig& config);
 
-// Parses a config. Missing fields keep their defaults; an unknown field, a
+// Parses a config. Missing fields keep their defaults, except
+// residual_decoder: a config without it predates the field and gets false
+// (SGAN's decoder). An unknown field, a
 // wrongly typed value or a config failing ValidateModelConfig gives
 // INVALID_ARGUMENT naming the field.
 absl::StatusOr<ModelConfig> ModelConfigFromJson(const nlohmann::json& json);

@@ -30,6 +30,8 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   c.noise_mix = NoiseMix::kPerAgent;
   c.noise_type = NoiseType::kUniform;
   c.w_traj = 0.25;
+  c.residual_decoder = false;
+  c.patch_jitter_px = 7.5;
   const nlohmann::json j = ModelConfigToJson(c);
   EXPECT_EQ(j.at("noise_mix"), "per_agent");
   auto back = ModelConfigFromJson(j);
@@ -37,6 +39,8 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   EXPECT_EQ(ModelConfigToJson(*back), j);
   EXPECT_FALSE(back->use_pooling);
   EXPECT_EQ(back->map_features, 3);
+  EXPECT_FALSE(back->residual_decoder);
+  EXPECT_DOUBLE_EQ(back->patch_jitter_px, 7.5);
 }
 
 TEST(ModelConfigTest, MissingFieldsKeepDefaults) {
@@ -44,6 +48,15 @@ TEST(ModelConfigTest, MissingFieldsKeepDefaults) {
   ASSERT_TRUE(c.ok()) << c.status();
   EXPECT_EQ(c->patch_size, 12);
   EXPECT_EQ(c->obs_len, 10);
+  EXPECT_DOUBLE_EQ(c->patch_jitter_px, 0.0);
+  // Written before the residual decoder existed: SGAN's decoder.
+  EXPECT_TRUE(ModelConfig{}.residual_decoder);
+  EXPECT_FALSE(c->residual_decoder);
+  auto residual = ModelConfigFromJson(nlohmann::json{{"residual_decoder", true}});
+  ASSERT_TRUE(residual.ok()) << residual.status();
+  EXPECT_TRUE(residual->residual_decoder);
+  EXPECT_TRUE(ModelConfigFromJson(ModelConfigToJson(ModelConfig{}))
+                  ->residual_decoder);
 }
 
 TEST(ModelConfigTest, ErrorsNameTheField) {
@@ -71,6 +84,11 @@ TEST(ModelConfigTest, ErrorsNameTheField) {
   auto labels = ModelConfigFromJson(nlohmann::json{{"use_maps", false}});
   ASSERT_FALSE(labels.ok());  // use_labels defaults to true
   EXPECT_NE(labels.status().message().find("use_labels"), std::string::npos);
+
+  auto jitter = ModelConfigFromJson(nlohmann::json{{"patch_jitter_px", -1.0}});
+  ASSERT_FALSE(jitter.ok());
+  EXPECT_NE(jitter.status().message().find("patch_jitter_px"),
+            std::string::npos);
 
   EXPECT_FALSE(ModelConfigFromJson(nlohmann::json::array()).ok());
 }

@@ -19,6 +19,7 @@ namespace {
 
 using testing::MakeBatch;
 using testing::PatchMask;
+using testing::RandomizeOutputLayer;
 using testing::SmallConfig;
 
 const auto* const kEnv =
@@ -466,6 +467,7 @@ TEST(GeneratorTest, ShapesAndFiniteGradientsReachMapOnlyAtUsedPatches) {
   maps->AddScene(60, 80);
   maps->AddScene(60, 80);
   TrajectoryGenerator g(c);
+  RandomizeOutputLayer(g);
   const TrajectoryBatch batch = MakeBatch({3, 1, 2}, c.obs_len, c.pred_len);
   ASSERT_TRUE(ValidateBatch(batch, c.obs_len, c.pred_len, true, 2).ok());
   const torch::Tensor pred = g(batch, maps.get());
@@ -504,6 +506,7 @@ TEST(GeneratorTest, NoiseControlsOutputAndAllRowsRun) {
     maps->AddScene(60, 80);
     maps->AddScene(60, 80);
     TrajectoryGenerator g(c);
+    RandomizeOutputLayer(g);
     ContextMapsImpl* m = c.use_maps ? maps.get() : nullptr;
     const torch::Tensor z = SampleNoise(c, batch);
     ASSERT_EQ(z.sizes(), (std::vector<int64_t>{2, 8}))
@@ -518,6 +521,81 @@ TEST(GeneratorTest, NoiseControlsOutputAndAllRowsRun) {
             (std::vector<int64_t>{5, 8}));
   per_agent.noise_dim = 0;
   EXPECT_FALSE(SampleNoise(per_agent, batch).defined());
+}
+
+// The residual decoder (docs/model.md): an untrained generator predicts
+// constant velocity exactly, whatever the noise, maps and pooling; once
+// hidden2pos is non-zero every step is the previous one plus its output, and
+// the SGAN parameterisation (residual_decoder = false) does not start at CV.
+TEST(GeneratorTest, ResidualDecoderStartsAtConstantVelocity) {
+  torch::manual_seed(14);
+  const TrajectoryBatch batch = MakeBatch({2, 3}, 10, 8);
+  const torch::Tensor last = batch.obs_rel.select(0, 9);  // [B, 2] pixels
+  for (const char* row :
+       {"sgan", "sgan-p", "ours", "ours-no-pooling", "ours-no-labels"}) {
+    ModelConfig c = *ModelConfigForRow(row);
+    ASSERT_TRUE(c.residual_decoder) << row;  // the default
+    c.resnet_base_width = 8;
+    ContextMaps maps(ContextMapsOptions{.features = c.map_features});
+    maps->AddScene(60, 80);
+    maps->AddScene(60, 80);
+    ContextMapsImpl* m = c.use_maps ? maps.get() : nullptr;
+    TrajectoryGenerator g(c);
+    const torch::Tensor pred = g(batch, m, SampleNoise(c, batch) * 3);
+    for (int k = 0; k < c.pred_len; ++k) {
+      EXPECT_TRUE(torch::allclose(pred[k], last, 1e-5, 1e-4)) << row << k;
+    }
+    // Trained away from CV: the steps change, and gradients reach the LSTMs.
+    RandomizeOutputLayer(g);
+    const torch::Tensor moved = g(batch, m, SampleNoise(c, batch));
+    EXPECT_GT((moved - last.unsqueeze(0)).abs().max().item<double>(), 0.1)
+        << row;
+    TrajectoryL2Loss(moved, batch.pred_rel, batch.scale).backward();
+    for (const auto& p : g->named_parameters()) {
+      if (p.key().rfind("decoder.", 0) != 0) continue;
+      EXPECT_GT(p.value().grad().abs().sum().item<double>(), 0.0)
+          << row << " " << p.key();
+    }
+  }
+  ModelConfig sgan = SmallConfig();
+  sgan.residual_decoder = false;
+  TrajectoryGenerator g(sgan);
+  ContextMaps maps(ContextMapsOptions{});
+  maps->AddScene(60, 80);
+  maps->AddScene(60, 80);
+  const torch::Tensor pred = g(batch, maps.get());
+  EXPECT_GT((pred - last.unsqueeze(0)).abs().max().item<double>(), 0.1);
+}
+
+// TrajectoryBatch::patch_offset (the trainer's patch jitter) moves where the
+// generator reads map patches and nothing else; a bad shape is named.
+TEST(GeneratorTest, PatchOffsetMovesOnlyTheMapReads) {
+  torch::manual_seed(15);
+  TrajectoryBatch batch = MakeBatch({2, 3}, 10, 8);
+  const torch::Tensor offset = torch::randn({10, 5, 2}) * 6;
+  for (const char* row : {"ours", "sgan-p"}) {
+    ModelConfig c = *ModelConfigForRow(row);
+    c.resnet_base_width = 8;
+    ContextMaps maps(ContextMapsOptions{.features = c.map_features});
+    maps->AddScene(60, 80);
+    maps->AddScene(60, 80);
+    ContextMapsImpl* m = c.use_maps ? maps.get() : nullptr;
+    TrajectoryGenerator g(c);
+    RandomizeOutputLayer(g);
+    const torch::Tensor z = SampleNoise(c, batch);
+    TrajectoryBatch jittered = batch;
+    jittered.patch_offset = offset;
+    TrajectoryBatch zero = batch;
+    zero.patch_offset = torch::zeros_like(offset);
+    const torch::Tensor plain = g(batch, m, z);
+    EXPECT_TRUE(torch::equal(plain, g(zero, m, z))) << row;
+    // Only the map reads move: with maps the output changes, without it not.
+    EXPECT_EQ(torch::equal(plain, g(jittered, m, z)), !c.use_maps) << row;
+  }
+  batch.patch_offset = torch::zeros({9, 5, 2});
+  const absl::Status bad = ValidateBatch(batch, 10, 8, true, 2);
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("patch_offset"), std::string::npos) << bad;
 }
 
 TEST(GeneratorTest, SingleAgentBatch) {

@@ -36,6 +36,17 @@ inline ModelConfig SmallConfig() {
   return c;
 }
 
+// A residual-decoder generator starts with hidden2pos = 0 (constant
+// velocity, no gradient into the rest of the network yet). Tests of gradient
+// flow and noise use this to put it where training would take it.
+template <typename Module>
+void RandomizeOutputLayer(Module& generator, double std = 0.1) {
+  torch::NoGradGuard no_grad;
+  for (auto& p : generator->named_parameters()) {
+    if (p.key().rfind("hidden2pos.", 0) == 0) p.value().normal_(0, std);
+  }
+}
+
 // A batch of windows with the given agent counts: near-straight walks inside
 // a width x height image (scene s of window w = w % num_scenes), scale 20
 // pixels per unit (scene 1: 30). Deterministic for a given seed.

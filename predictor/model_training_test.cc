@@ -21,6 +21,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing::MakeBatch;
 using testing::PatchMask;
+using testing::RandomizeOutputLayer;
 using testing::SmallConfig;
 
 const auto* const kEnv =
@@ -32,6 +33,9 @@ std::unique_ptr<DeepContextModel> MakeModel(const ModelConfig& c,
   torch::manual_seed(seed);
   auto m = DeepContextModel::Create(c, scenes);
   EXPECT_TRUE(m.ok()) << m.status();
+  // Away from the residual decoder's constant-velocity start, so the
+  // predictions depend on the weights, the noise and the maps.
+  RandomizeOutputLayer((*m)->generator());
   return std::move(m).value();
 }
 

@@ -362,6 +362,12 @@ TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
   hidden2pos_ = register_module("hidden2pos", nn::Linear(c.decoder_hidden, 2));
   KaimingInitLinears(*this);
   if (map_decoder_) map_decoder_->ZeroPixelwiseBiases();
+  if (c.residual_decoder) {
+    // Start at constant velocity: the first steps learn only corrections.
+    torch::NoGradGuard no_grad;
+    hidden2pos_->weight.zero_();
+    hidden2pos_->bias.zero_();
+  }
 }
 
 torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
@@ -378,9 +384,11 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
   if (c.use_maps) {
     TORCH_CHECK(maps != nullptr,
                 "TrajectoryGenerator: use_maps needs the ContextMaps");
-    const torch::Tensor patches =
-        maps->Select(batch.scene.repeat({o}), batch.obs_abs.reshape({o * b, 2}),
-                     c.patch_size);
+    const torch::Tensor at = batch.patch_offset.defined()
+                                 ? batch.obs_abs + batch.patch_offset
+                                 : batch.obs_abs;
+    const torch::Tensor patches = maps->Select(
+        batch.scene.repeat({o}), at.reshape({o * b, 2}), c.patch_size);
     const torch::Tensor e_m =
         map_decoder_(patches).view({o, b, c.map_embedding_dim});
     enc_in = torch::cat({enc_in, e_m}, 2);
@@ -411,12 +419,13 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
     h = torch::cat({h, z}, 1);
   }
   torch::Tensor cell = torch::zeros_like(h);
-  torch::Tensor input = dec_embedding_(rel.select(0, o - 1));
+  torch::Tensor step = rel.select(0, o - 1);  // [B, 2] normalised
+  torch::Tensor input = dec_embedding_(step);
   std::vector<torch::Tensor> out;
   out.reserve(c.pred_len);
   for (int k = 0; k < c.pred_len; ++k) {
     std::tie(h, cell) = decoder_->forward(input, std::make_tuple(h, cell));
-    const torch::Tensor step = hidden2pos_(h);  // [B, 2] normalised
+    step = c.residual_decoder ? step + hidden2pos_(h) : hidden2pos_(h);
     out.push_back(step);
     input = dec_embedding_(step);
   }

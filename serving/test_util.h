@@ -85,6 +85,14 @@ inline std::unique_ptr<predictor::DeepContextModel> SaveTinyModel(
   }
   auto model = predictor::DeepContextModel::Create(config, sizes);
   EXPECT_TRUE(model.ok()) << model.status();
+  {
+    // Away from the residual decoder's constant-velocity start (a zero
+    // output layer), so predictions depend on the weights, noise and maps.
+    torch::NoGradGuard no_grad;
+    for (auto& p : (*model)->generator()->named_parameters()) {
+      if (p.key().rfind("hidden2pos.", 0) == 0) p.value().normal_(0, 0.1);
+    }
+  }
   EXPECT_TRUE((*model)->Save(dir).ok());
   std::ofstream(dir + "/model.json") << j.dump(2) << "\n";
   (*model)->train(false);
