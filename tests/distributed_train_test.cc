@@ -26,7 +26,12 @@ namespace {
 // parameters of the 2-rank and the 1-process run differ only by float
 // summation order amplified by Adam (measured 1.2e-5 networks, 5.3e-6 maps,
 // 3.7e-8 relative val ADE), about 10x (parameters) and 270x (ADE) inside
-// these bounds; another seed is 1e4x outside.
+// these bounds; another seed is 1e4x outside. The runs use SGAN's decoder
+// (--residual-decoder 0): the residual decoder starts with a zero output
+// layer, and its first steps amplify summation-order differences much
+// faster (measured: networks 0.041, maps 0.086, val ADE 1.8e-3 relative
+// after 2 epochs, with epoch 1 equal to 4 digits), which would hide what
+// this test is for, the equivalence of the two code paths.
 constexpr double kParameterTolerance = 1e-4;
 constexpr double kValAdeRelativeTolerance = 1e-5;
 
@@ -134,7 +139,7 @@ class DistributedTrainTest : public ::testing::Test {
         testing::BinaryPath("dcm-train") + " train --data-root " + *dir_ +
         "/data --scene-file " + *dir_ +
         "/data/scenes.json --row ours --epochs 2 --batch-size 16 "
-        "--resnet-width 8 --aux-patches 1 --best-of 1 --seed " +
+        "--resnet-width 8 --aux-patches 1 --best-of 1 --residual-decoder 0 --seed " +
         std::to_string(seed) + " --out " + out + " " + extra);
     EXPECT_EQ(r.exit_code, 0) << r.err;
     return out;

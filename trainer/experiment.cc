@@ -73,6 +73,8 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.best_k > 0) c.best_k = o.best_k;
   if (o.aux_patches_per_scene > 0)
     c.aux_patches_per_scene = o.aux_patches_per_scene;
+  if (o.residual_decoder >= 0) c.residual_decoder = o.residual_decoder == 1;
+  if (o.patch_jitter_px >= 0) c.patch_jitter_px = o.patch_jitter_px;
   RETURN_IF_ERROR(predictor::ValidateModelConfig(c));
   return c;
 }

@@ -25,6 +25,10 @@ struct TrainCommandOptions {
   int resnet_base_width = -1;
   int best_k = -1;
   int aux_patches_per_scene = -1;
+  // 1 / 0 force ModelConfig::residual_decoder on / off; -1 keeps the row's.
+  int residual_decoder = -1;
+  // ModelConfig::patch_jitter_px when >= 0.
+  double patch_jitter_px = -1;
   // Publish the selected model into this checkpoint store; empty = don't.
   std::string store_dir;
   // Test-split evaluation after training: best-of-K samples besides the

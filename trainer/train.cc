@@ -152,13 +152,15 @@ uint64_t MixSeed(uint64_t a, uint64_t b) {
 }
 
 // Per scene, the sums of the single-sample errors (pixels) over the agents
-// of one split: rows ADE sum (over agents and steps), FDE sum, agents.
-// [3, scenes] float64; scenes with evaluate[s] false stay 0. Each scene's
-// noise comes from (seed, scene), so which rank evaluates it does not matter.
+// of one split, averaged over `samples` independent draws (the expected
+// single-sample error; more draws only lower the estimate's noise): rows ADE
+// sum (over agents and steps), FDE sum, agents. [3, scenes] float64; scenes
+// with evaluate[s] false stay 0. Each scene's noise comes from (seed,
+// scene), so which rank evaluates it does not matter.
 absl::StatusOr<torch::Tensor> ValidationSums(
     DeepContextModel& model, const std::vector<SceneTrainingData>& scenes,
     const std::vector<double>& scales, Split split, uint64_t seed,
-    const std::vector<bool>& evaluate) {
+    const std::vector<bool>& evaluate, int samples) {
   const ModelConfig& config = model.config();
   torch::Tensor sums =
       torch::zeros({3, static_cast<int64_t>(scenes.size())}, torch::kFloat64);
@@ -176,12 +178,13 @@ absl::StatusOr<torch::Tensor> ValidationSums(
       const TrajectoryBatch batch =
           BuildBatch(refs, scales, config.obs_len, config.pred_len,
                      /*observed_only=*/false);
-      auto pred = model.Predict(batch, 1, generator);
+      auto pred = model.Predict(batch, samples, generator);
       if (!pred.ok()) return pred.status();
       const torch::Tensor dist =
-          (pred->select(0, 0) - batch.pred_abs).norm(2, -1);  // [P, B]
-      ade_sum += dist.sum().item<double>();
-      fde_sum += dist[-1].sum().item<double>();
+          (*pred - batch.pred_abs.unsqueeze(0)).norm(2, -1);  // [K, P, B]
+      ade_sum += dist.sum().item<double>() / samples;
+      fde_sum += dist.select(1, config.pred_len - 1).sum().item<double>() /
+                 samples;
       agents += batch.num_agents();
     }
     sums[0][s] = ade_sum;
@@ -235,6 +238,30 @@ torch::Tensor BatchNoise(const ModelConfig& config, uint64_t epoch_seed,
   const torch::Tensor all = predictor::SampleNoise(config, shape, generator);
   return all.index_select(
       0, torch::tensor(rows, torch::TensorOptions().dtype(torch::kInt64)));
+}
+
+// The patch jitter of batch `b` ([O, B, 2] pixels, N(0, patch_jitter_px^2)):
+// like BatchNoise drawn for the whole global batch from (epoch_seed, b) and
+// restricted to this rank's agents. Undefined when off or without maps.
+torch::Tensor BatchPatchJitter(const ModelConfig& config, uint64_t epoch_seed,
+                               size_t b, const std::vector<WindowRef>& refs,
+                               const std::vector<bool>& take) {
+  if (!config.use_maps || config.patch_jitter_px <= 0) return {};
+  std::vector<int64_t> rows;
+  int64_t agents = 0;
+  for (size_t w = 0; w < refs.size(); ++w) {
+    const int64_t n = static_cast<int64_t>(refs[w].window->agents.size());
+    for (int64_t i = 0; i < n && take[w]; ++i) rows.push_back(agents + i);
+    agents += n;
+  }
+  constexpr uint64_t kJitterPass = 0x7177e5ULL;  // not a noise pass index
+  at::Generator generator = at::detail::createCPUGenerator(
+      MixSeed(MixSeed(epoch_seed, b), kJitterPass));
+  const torch::Tensor all =
+      torch::randn({config.obs_len, agents, 2}, generator) *
+      config.patch_jitter_px;
+  return all.index_select(
+      1, torch::tensor(rows, torch::TensorOptions().dtype(torch::kInt64)));
 }
 
 nlohmann::json HistoryJson(const std::vector<EpochStats>& history) {
@@ -431,6 +458,15 @@ absl::StatusOr<TrainResult> TrainImpl(
   TrainOptions shown = options;
   shown.progress = options.progress && leader;
   for (int epoch = first_epoch; epoch <= options.epochs; ++epoch) {
+    // Every rank holds the same history, so all stop after the same epoch.
+    if (options.patience > 0 && result.best_epoch > 0 &&
+        epoch - 1 - result.best_epoch >= options.patience) {
+      result.patience_stopped = true;
+      spdlog::info("[{}] no validation improvement for {} epochs after epoch "
+                   "{}: stopping",
+                   options.run_name, options.patience, result.best_epoch);
+      break;
+    }
     const auto epoch_start = Clock::now();
     // Everything random in an epoch derives from (seed, epoch), so a resumed
     // run draws what the uninterrupted one would have; the noise of a batch
@@ -473,6 +509,8 @@ absl::StatusOr<TrainResult> TrainImpl(
       if (!mine.empty()) {
         batch = BuildBatch(mine, scales, config.obs_len, config.pred_len,
                            /*observed_only=*/false);
+        batch.patch_offset =
+            BatchPatchJitter(config, epoch_seed, b, refs, take);
         step.d_noise = BatchNoise(config, epoch_seed, b, 0, refs, take);
         for (int k = 0; k < config.best_k; ++k) {
           step.g_noise.push_back(
@@ -520,7 +558,8 @@ absl::StatusOr<TrainResult> TrainImpl(
     model->train(false);
     ASSIGN_OR_RETURN(torch::Tensor val_sums,
                      ValidationSums(*model, scenes, scales, Split::kVal,
-                                    options.seed, owned));
+                                    options.seed, owned,
+                                    options.val_samples));
     if (comm != nullptr) comm->AllReduceSum({val_sums});
     const auto val = ErrorsFromSums(val_sums, config.pred_len);
     for (const auto& [ade, fde] : val) {

@@ -51,6 +51,16 @@ struct TrainOptions {
   // Stop after the epoch during which this many seconds have passed since
   // the start; 0 = no limit. The result says whether it stopped early.
   double time_limit_seconds = 0;
+  // Early stopping: end training once `patience` epochs in a row have not
+  // improved the best validation ADE (0 = run all epochs). The model is
+  // selected by validation ADE either way; a resumed run applies the same
+  // rule to its history, so it stops where the uninterrupted run stopped.
+  int patience = 0;
+  // Validation ADE / FDE (model selection, early stopping) are the expected
+  // single-sample errors, averaged over this many noise draws per window:
+  // one draw made the per-epoch validation error jump by ~0.4 px between
+  // epochs on the real data's small validation splits.
+  int val_samples = 4;
   // Print a progress bar per epoch (on stderr) when true.
   bool progress = true;
   // Name used in logs and files (e.g. "ours").
@@ -80,7 +90,8 @@ struct TrainResult {
   double best_val_ade = 0, best_val_fde = 0;
   // out_dir/best: the selected model (networks, maps, model.json).
   std::string best_dir;
-  bool stopped_early = false;
+  bool stopped_early = false;     // by time_limit_seconds
+  bool patience_stopped = false;  // by patience (early stopping)
   double seconds = 0;
 };
 

@@ -106,6 +106,37 @@ TEST_F(TrainTest, SameSeedSameModelAndResumeEqualsUninterrupted) {
   EXPECT_DOUBLE_EQ(resumed->history[1].g_total, straight->history[1].g_total);
 }
 
+// Early stopping: training ends once `patience` epochs have not improved the
+// best validation ADE, and a resumed run applies the rule to its history.
+TEST_F(TrainTest, PatienceStopsAfterEpochsWithoutImprovement) {
+  TrainOptions options = SmallRun("patience", 8);
+  options.patience = 1;
+  auto result = Train(*training_, options);
+  ASSERT_TRUE(result.ok()) << result.status();
+  const int ran = static_cast<int>(result->history.size());
+  // Whatever the curve: it stopped exactly one epoch after its last best,
+  // or ran all epochs improving to the end.
+  if (result->patience_stopped) {
+    EXPECT_EQ(ran, result->best_epoch + 1);
+    EXPECT_LT(ran, 8);
+    for (int e = 0; e + 1 < ran; ++e) {  // every epoch but the last improved
+      if (e > 0) {
+        EXPECT_LT(result->history[e].val_ade, result->history[e - 1].val_ade);
+      }
+    }
+    EXPECT_GE(result->history[ran - 1].val_ade, result->best_val_ade);
+  } else {  // no epoch without improvement before the last
+    EXPECT_EQ(ran, 8);
+    EXPECT_GE(result->best_epoch, 7);
+  }
+  // Resuming a stopped run trains nothing more.
+  options.resume = true;
+  auto resumed = Train(*training_, options);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ(static_cast<int>(resumed->history.size()), ran);
+  EXPECT_EQ(resumed->best_epoch, result->best_epoch);
+}
+
 TEST_F(TrainTest, SavedModelPredictsLikeItsValidationAndPublishes) {
   auto result = Train(*training_, SmallRun("saved", 1));
   ASSERT_TRUE(result.ok()) << result.status();

@@ -74,6 +74,24 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--best-k", o->best_k, "Variety loss samples (1 = plain L2)");
   cmd->add_option("--aux-patches", o->aux_patches_per_scene,
                   "Auxiliary-loss patches per scene and step");
+  cmd->add_option("--residual-decoder", o->residual_decoder,
+                  "1: decoder steps change the previous displacement and start "
+                  "at constant velocity (default); 0: SGAN's absolute steps")
+      ->check(CLI::Range(0, 1));
+  cmd->add_option("--patch-jitter", o->patch_jitter_px,
+                  "Training only: std (pixels) of the noise added to the "
+                  "positions where the generator reads map patches (default: "
+                  "the model's)");
+  cmd->add_option("--val-samples", t.val_samples,
+                  "Noise draws per validation window (validation errors are "
+                  "the mean single-sample errors over them)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--patience", t.patience,
+                  "Stop when validation ADE has not improved for this many "
+                  "epochs (0 = run all epochs)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--best-of", o->best_of,
                   "Samples for the best-of-K evaluation")
       ->capture_default_str()
