@@ -56,6 +56,6 @@ if(DCM_BUILD_TESTS)
   # The LibTorch training tests, in one executable (each torch process costs
   # ~0.5 s to start).
   dcm_add_test(NAME trainer_model_test
-    SOURCES train_test.cc
+    SOURCES train_test.cc maps_benefit_test.cc
     DEPS dcm::trainer)
 endif()

@@ -75,6 +75,7 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
     c.aux_patches_per_scene = o.aux_patches_per_scene;
   if (o.residual_decoder >= 0) c.residual_decoder = o.residual_decoder == 1;
   if (o.patch_jitter_px >= 0) c.patch_jitter_px = o.patch_jitter_px;
+  if (o.map_init_std >= 0) c.map_init_std = o.map_init_std;
   RETURN_IF_ERROR(predictor::ValidateModelConfig(c));
   return c;
 }

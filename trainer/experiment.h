@@ -29,6 +29,8 @@ struct TrainCommandOptions {
   int residual_decoder = -1;
   // ModelConfig::patch_jitter_px when >= 0.
   double patch_jitter_px = -1;
+  // ModelConfig::map_init_std when >= 0.
+  double map_init_std = -1;
   // Publish the selected model into this checkpoint store; empty = don't.
   std::string store_dir;
   // Test-split evaluation after training: best-of-K samples besides the

@@ -87,6 +87,9 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
                   "the mean single-sample errors over them)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--map-init-std", o->map_init_std,
+                  "Std of the maps' Gaussian initialisation (default: the "
+                  "model's)");
   cmd->add_option("--patience", t.patience,
                   "Stop when validation ADE has not improved for this many "
                   "epochs (0 = run all epochs)")
