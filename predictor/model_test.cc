@@ -22,6 +22,20 @@ using testing::PatchMask;
 using testing::RandomizeOutputLayer;
 using testing::SmallConfig;
 
+// A paper row's config (MapEncoder_R width 8) with two 60 x 80 maps.
+struct RowSetup {
+  explicit RowSetup(const char* row) : config(*ModelConfigForRow(row)) {
+    config.resnet_base_width = 8;
+    maps = ContextMaps(ContextMapsOptions{.features = config.map_features});
+    maps->AddScene(60, 80);
+    maps->AddScene(60, 80);
+  }
+  // The maps the generator reads: null for the rows without maps.
+  ContextMapsImpl* used_maps() { return config.use_maps ? maps.get() : nullptr; }
+  ModelConfig config;
+  ContextMaps maps{nullptr};
+};
+
 const auto* const kEnv =
     ::testing::AddGlobalTestEnvironment(new testing::TorchThreadsEnvironment);
 
@@ -500,14 +514,11 @@ TEST(GeneratorTest, NoiseControlsOutputAndAllRowsRun) {
   const TrajectoryBatch batch = MakeBatch({2, 3}, 10, 8);
   for (const char* row :
        {"sgan", "sgan-p", "ours", "ours-no-pooling", "ours-no-labels"}) {
-    ModelConfig c = *ModelConfigForRow(row);
-    c.resnet_base_width = 8;
-    ContextMaps maps(ContextMapsOptions{.features = c.map_features});
-    maps->AddScene(60, 80);
-    maps->AddScene(60, 80);
+    RowSetup setup(row);
+    const ModelConfig& c = setup.config;
+    ContextMapsImpl* m = setup.used_maps();
     TrajectoryGenerator g(c);
     RandomizeOutputLayer(g);
-    ContextMapsImpl* m = c.use_maps ? maps.get() : nullptr;
     const torch::Tensor z = SampleNoise(c, batch);
     ASSERT_EQ(z.sizes(), (std::vector<int64_t>{2, 8}))
         << row;  // global: one per window
@@ -533,13 +544,10 @@ TEST(GeneratorTest, ResidualDecoderStartsAtConstantVelocity) {
   const torch::Tensor last = batch.obs_rel.select(0, 9);  // [B, 2] pixels
   for (const char* row :
        {"sgan", "sgan-p", "ours", "ours-no-pooling", "ours-no-labels"}) {
-    ModelConfig c = *ModelConfigForRow(row);
+    RowSetup setup(row);
+    const ModelConfig& c = setup.config;
     ASSERT_TRUE(c.residual_decoder) << row;  // the default
-    c.resnet_base_width = 8;
-    ContextMaps maps(ContextMapsOptions{.features = c.map_features});
-    maps->AddScene(60, 80);
-    maps->AddScene(60, 80);
-    ContextMapsImpl* m = c.use_maps ? maps.get() : nullptr;
+    ContextMapsImpl* m = setup.used_maps();
     TrajectoryGenerator g(c);
     const torch::Tensor pred = g(batch, m, SampleNoise(c, batch) * 3);
     for (int k = 0; k < c.pred_len; ++k) {
@@ -574,12 +582,9 @@ TEST(GeneratorTest, PatchOffsetMovesOnlyTheMapReads) {
   TrajectoryBatch batch = MakeBatch({2, 3}, 10, 8);
   const torch::Tensor offset = torch::randn({10, 5, 2}) * 6;
   for (const char* row : {"ours", "sgan-p"}) {
-    ModelConfig c = *ModelConfigForRow(row);
-    c.resnet_base_width = 8;
-    ContextMaps maps(ContextMapsOptions{.features = c.map_features});
-    maps->AddScene(60, 80);
-    maps->AddScene(60, 80);
-    ContextMapsImpl* m = c.use_maps ? maps.get() : nullptr;
+    RowSetup setup(row);
+    const ModelConfig& c = setup.config;
+    ContextMapsImpl* m = setup.used_maps();
     TrajectoryGenerator g(c);
     RandomizeOutputLayer(g);
     const torch::Tensor z = SampleNoise(c, batch);
