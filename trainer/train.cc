@@ -629,10 +629,13 @@ absl::StatusOr<TrainResult> TrainImpl(
   }
   // Rank 0's store must outlive every peer's last collective.
   if (comm != nullptr) comm->Barrier();
+  // A resumed run's history holds the earlier processes' epochs too.
+  double epoch_seconds = 0;
+  for (const EpochStats& e : result.history) epoch_seconds += e.seconds;
   spdlog::info(
-      "[{}] done: {} epochs in {:.0f}s; best val ADE/FDE {:.2f}/{:.2f} px at "
-      "epoch {}",
-      options.run_name, result.history.size(), result.seconds,
+      "[{}] done: {} epochs in {:.0f}s of training ({:.0f}s in this process); "
+      "best val ADE/FDE {:.2f}/{:.2f} px at epoch {}",
+      options.run_name, result.history.size(), epoch_seconds, result.seconds,
       result.best_val_ade, result.best_val_fde, result.best_epoch);
   return result;
 }
