@@ -195,6 +195,35 @@ absl::Status DeepContextModel::LoadNetworks(const std::string& dir) {
   return LoadModule(*auxiliary_, (d / kAuxiliaryFile).string());
 }
 
+absl::StatusOr<torch::Tensor> ReadMapFile(const std::string& file) {
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec))
+    return absl::NotFoundError(absl::StrCat(file, ": no such file"));
+  torch::Tensor map;
+  absl::Status s =
+      Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
+        torch::serialize::InputArchive archive;
+        archive.load_from(file);
+        if (!archive.try_read(kMapKey, map, /*is_buffer=*/true) ||
+            !map.defined()) {
+          return absl::DataLossError(
+              absl::StrCat(file, ": no tensor '", kMapKey, "'"));
+        }
+        return absl::OkStatus();
+      });
+  if (!s.ok()) return s;
+  return map;
+}
+
+absl::Status WriteMapFile(const torch::Tensor& map, const std::string& file) {
+  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+    torch::serialize::OutputArchive archive;
+    archive.write(kMapKey, map, /*is_buffer=*/true);
+    archive.save_to(file);
+    return absl::OkStatus();
+  });
+}
+
 absl::Status DeepContextModel::SaveMap(int64_t index,
                                        const std::string& file) const {
   if (index < 0 || index >= maps_->num_scenes()) {
@@ -203,12 +232,7 @@ absl::Status DeepContextModel::SaveMap(int64_t index,
   }
   absl::Status s = EnsureParent(file);
   if (!s.ok()) return s;
-  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
-    torch::serialize::OutputArchive archive;
-    archive.write(kMapKey, maps_->map(index).detach(), /*is_buffer=*/true);
-    archive.save_to(file);
-    return absl::OkStatus();
-  });
+  return WriteMapFile(maps_->map(index).detach(), file);
 }
 
 absl::Status DeepContextModel::LoadMap(int64_t index, const std::string& file) {
@@ -216,22 +240,9 @@ absl::Status DeepContextModel::LoadMap(int64_t index, const std::string& file) {
     return absl::InvalidArgumentError(
         absl::StrCat(file, ": LoadMap: no scene ", index));
   }
-  std::error_code ec;
-  if (!fs::is_regular_file(file, ec))
-    return absl::NotFoundError(absl::StrCat(file, ": no such file"));
-  torch::Tensor loaded;
-  absl::Status s =
-      Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
-        torch::serialize::InputArchive archive;
-        archive.load_from(file);
-        if (!archive.try_read(kMapKey, loaded, /*is_buffer=*/true) ||
-            !loaded.defined()) {
-          return absl::DataLossError(
-              absl::StrCat(file, ": no tensor '", kMapKey, "'"));
-        }
-        return absl::OkStatus();
-      });
-  if (!s.ok()) return s;
+  absl::StatusOr<torch::Tensor> read = ReadMapFile(file);
+  if (!read.ok()) return read.status();
+  const torch::Tensor& loaded = *read;
   const torch::Tensor& target = maps_->map(index);
   if (loaded.sizes() != target.sizes() ||
       loaded.scalar_type() != target.scalar_type()) {

@@ -35,6 +35,14 @@ struct MapSize {
   int64_t width = 0;
 };
 
+// The map file format checkpoints and the server share: one archive holding
+// the [F, H, W] float tensor under "map". ReadMapFile returns NOT_FOUND when
+// the file is missing and DATA_LOSS when it is not an archive or holds no
+// map; it checks no shape (callers know what to expect). WriteMapFile does
+// not create directories. Neither throws.
+absl::StatusOr<torch::Tensor> ReadMapFile(const std::string& file);
+absl::Status WriteMapFile(const torch::Tensor& map, const std::string& file);
+
 // Not thread-safe for training or loading. Predict may run concurrently
 // from several threads once loading is done (it only reads parameters).
 class DeepContextModel {

@@ -5,7 +5,6 @@
 #include <torch/torch.h>
 
 #include <cmath>
-#include <filesystem>
 #include <mutex>
 #include <random>
 #include <unordered_map>
@@ -54,7 +53,6 @@ namespace {
 
 using predictor::TorchCall;
 
-constexpr char kMapKey[] = "map";
 
 std::string Shape(c10::IntArrayRef sizes) {
   std::string s = "[";
@@ -120,24 +118,11 @@ absl::StatusOr<std::shared_ptr<const LoadedWeights>> LoadWeights(
 absl::StatusOr<std::shared_ptr<const LoadedMap>> LoadMap(
     const std::string& file, const LoadedWeights& weights, int64_t height,
     int64_t width) {
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(file, ec))
-    return absl::NotFoundError(absl::StrCat(file, ": no such file"));
   torch::Tensor map;
-  RETURN_IF_ERROR(TorchCall(
-      file,
-      [&]() -> absl::Status {
-        c10::InferenceMode guard;
-        torch::serialize::InputArchive archive;
-        archive.load_from(file);
-        if (!archive.try_read(kMapKey, map, /*is_buffer=*/true) ||
-            !map.defined()) {
-          return absl::DataLossError(
-              absl::StrCat(file, ": no tensor '", kMapKey, "'"));
-        }
-        return absl::OkStatus();
-      },
-      absl::StatusCode::kDataLoss));
+  {
+    c10::InferenceMode guard;  // the server never trains a map
+    ASSIGN_OR_RETURN(map, predictor::ReadMapFile(file));
+  }
   const int64_t f = weights.config().map_features;
   if (map.dim() != 3 || map.size(0) != f || map.size(1) != height ||
       map.size(2) != width || map.scalar_type() != torch::kFloat) {
@@ -181,10 +166,7 @@ absl::StatusOr<std::array<int64_t, 3>> EncodeImageToMapFile(
     if (!torch::isfinite(map).all().item<bool>())
       return absl::InternalError("EncodeImage: map is not finite");
     for (int d = 0; d < 3; ++d) shape[d] = map.size(d);
-    torch::serialize::OutputArchive archive;
-    archive.write(kMapKey, map, /*is_buffer=*/true);
-    archive.save_to(file);
-    return absl::OkStatus();
+    return predictor::WriteMapFile(map, file);
   }));
   return shape;
 }
