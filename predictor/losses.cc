@@ -8,13 +8,22 @@ torch::Tensor Bce(const torch::Tensor& logits, double target) {
       logits, torch::full_like(logits, target));
 }
 
-// Squared error per (sample, agent): [..., P, B, 2] -> [..., B].
-torch::Tensor PerAgentSquaredError(const torch::Tensor& pred_rel,
-                                   const torch::Tensor& gt_rel,
-                                   const torch::Tensor& scale, bool in_pixels) {
+// Error per (sample, agent): [..., P, B, 2] -> [..., B]. Squared
+// displacement errors summed over time, or (ade) the mean over time of the
+// position errors' lengths.
+torch::Tensor PerAgentError(const torch::Tensor& pred_rel,
+                            const torch::Tensor& gt_rel,
+                            const torch::Tensor& scale, bool in_pixels,
+                            bool ade) {
   torch::Tensor diff = pred_rel - gt_rel;
   if (!in_pixels) diff = diff / scale.to(diff.scalar_type()).view({-1, 1});
-  // Sum over x, y and then over time (dim -3).
+  if (ade) {
+    // Position errors (cumulative over time, dim -3); the tiny epsilon
+    // keeps the gradient of the length finite at zero error.
+    const torch::Tensor pos = diff.cumsum(-3);
+    return (pos.pow(2).sum(-1) + 1e-12).sqrt().mean(-2);
+  }
+  // Sum over x, y and then over time.
   return diff.pow(2).sum(-1).sum(-2);
 }
 
@@ -38,24 +47,25 @@ torch::Tensor DiscriminatorLoss(const torch::Tensor& real_logits,
 
 torch::Tensor TrajectoryL2Loss(const torch::Tensor& pred_rel,
                                const torch::Tensor& gt_rel,
-                               const torch::Tensor& scale, bool in_pixels) {
+                               const torch::Tensor& scale, bool in_pixels,
+                               bool ade) {
   TORCH_CHECK(pred_rel.dim() == 3 && pred_rel.sizes() == gt_rel.sizes(),
               "TrajectoryL2Loss: pred_rel and gt_rel must both be [P, B, 2]");
-  return PerAgentSquaredError(pred_rel, gt_rel, scale, in_pixels).mean();
+  return PerAgentError(pred_rel, gt_rel, scale, in_pixels, ade).mean();
 }
 
 torch::Tensor VarietyL2Loss(const torch::Tensor& pred_rel_k,
                             const torch::Tensor& gt_rel,
                             const torch::Tensor& scale,
                             const torch::Tensor& seq_start_end, bool in_pixels,
-                            bool per_window) {
+                            bool per_window, bool ade) {
   TORCH_CHECK(
       pred_rel_k.dim() == 4 && pred_rel_k[0].sizes() == gt_rel.sizes(),
       "VarietyL2Loss: pred_rel_k must be [K, P, B, 2] with gt_rel [P, B, 2]");
   const int64_t b = gt_rel.size(1);
   const torch::Tensor err =
-      PerAgentSquaredError(pred_rel_k, gt_rel.unsqueeze(0), scale,
-                           in_pixels);  // [K, B]
+      PerAgentError(pred_rel_k, gt_rel.unsqueeze(0), scale, in_pixels,
+                    ade);  // [K, B]
   if (!per_window) return std::get<0>(err.min(0)).mean();
   const torch::Tensor n =
       seq_start_end.select(1, 1) - seq_start_end.select(1, 0);

@@ -24,20 +24,26 @@ torch::Tensor DiscriminatorLoss(const torch::Tensor& real_logits,
 // L_traj: per agent sum over time of ||pred_rel - gt_rel||^2 (both [P, B, 2]
 // pixels), averaged over agents. With in_pixels = false both are divided by
 // scale [B] first (normalised units). On relative displacements (as SGAN).
+// With ade = true instead per agent the mean over time of the Euclidean
+// distance between the absolute positions (both trajectories start at the
+// same last observed position, so position error t = sum of the
+// displacement errors up to t): the ADE. Its gradient at zero error is 0.
 torch::Tensor TrajectoryL2Loss(const torch::Tensor& pred_rel,
                                const torch::Tensor& gt_rel,
                                const torch::Tensor& scale,
-                               bool in_pixels = true);
+                               bool in_pixels = true, bool ade = false);
 
 // Best-of-k L_traj (SGAN's variety loss): pred_rel_k [K, P, B, 2]; for each
 // window the sample with the smallest summed per-agent error is kept (min per
 // WINDOW, as SGAN; per_window = false takes it per agent); the minima are
-// summed and divided by B. With K = 1 equals TrajectoryL2Loss.
+// summed and divided by B. With K = 1 equals TrajectoryL2Loss. `ade` as
+// there.
 torch::Tensor VarietyL2Loss(const torch::Tensor& pred_rel_k,
                             const torch::Tensor& gt_rel,
                             const torch::Tensor& scale,
                             const torch::Tensor& seq_start_end,
-                            bool in_pixels = true, bool per_window = true);
+                            bool in_pixels = true, bool per_window = true,
+                            bool ade = false);
 
 // The weighted terms of L_G and their sum (for logging: each is the
 // unweighted term; total = sum of w_i * term_i).

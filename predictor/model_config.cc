@@ -44,6 +44,7 @@ namespace {
   X(w_score, double)               \
   X(w_traj, double)                \
   X(traj_loss_in_pixels, bool)     \
+  X(traj_loss_ade, bool)           \
   X(best_k, int)                   \
   X(d_real_label, double)          \
   X(d_fake_label, double)          \

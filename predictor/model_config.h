@@ -106,6 +106,12 @@ struct ModelConfig {
   // L_traj on pixel displacements (true, the paper's units: w4/w5 were
   // tuned for them) or on normalised displacements rel/scale (false).
   bool traj_loss_in_pixels = true;
+  // L_traj as the ADE itself (false: SGAN's squared errors of the relative
+  // displacements): per agent the mean over the P steps of the Euclidean
+  // distance between predicted and true absolute positions. The metric the
+  // model is selected and judged by, and robust to the few windows where a
+  // pedestrian stops or turns sharply (docs/model.md).
+  bool traj_loss_ade = false;
   // Best-of-k ("variety") L_traj, SGAN section 8: the trainer draws best_k
   // samples and calls VarietyL2Loss. 1 = plain L_traj.
   int best_k = 1;

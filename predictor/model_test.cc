@@ -688,6 +688,57 @@ TEST(LossesTest, AdversarialAndTrajectoryValues) {
               1e-6);
 }
 
+TEST(LossesTest, AdeLossIsTheMeanPositionError) {
+  // Two agents, P = 2: a displacement error (3, 4) at the first step moves
+  // every later position of agent 0 by 5 px; agent 1 is exact.
+  torch::Tensor gt = torch::zeros({2, 2, 2});
+  torch::Tensor pred = gt.clone();
+  pred[0][0][0] = 3;
+  pred[0][0][1] = 4;
+  const torch::Tensor scale = torch::tensor({5.f, 10.f});
+  EXPECT_NEAR(TrajectoryL2Loss(pred, gt, scale, true, /*ade=*/true)
+                  .item<double>(),
+              5.0 / 2, 1e-5);
+  EXPECT_NEAR(TrajectoryL2Loss(pred, gt, scale, false, /*ade=*/true)
+                  .item<double>(),
+              1.0 / 2, 1e-5);
+  // The squared loss on displacements sees the same error once.
+  EXPECT_NEAR(TrajectoryL2Loss(pred, gt, scale).item<double>(), 25.0 / 2,
+              1e-5);
+
+  // Random trajectories against a loop over absolute positions.
+  torch::manual_seed(16);
+  const torch::Tensor g = torch::randn({8, 3, 2}) * 4;
+  const torch::Tensor q = g + torch::randn({8, 3, 2});
+  double expected = 0;
+  for (int64_t b = 0; b < 3; ++b) {
+    double px = 0, py = 0, gx = 0, gy = 0;
+    for (int64_t t = 0; t < 8; ++t) {
+      px += q[t][b][0].item<double>();
+      py += q[t][b][1].item<double>();
+      gx += g[t][b][0].item<double>();
+      gy += g[t][b][1].item<double>();
+      expected += std::hypot(px - gx, py - gy) / (8 * 3);
+    }
+  }
+  const torch::Tensor ones = torch::ones({3});
+  EXPECT_NEAR(TrajectoryL2Loss(q, g, ones, true, true).item<double>(),
+              expected, 1e-4);
+  const torch::Tensor sse =
+      torch::tensor({0, 1, 1, 3}, torch::kLong).view({2, 2});
+  EXPECT_NEAR(VarietyL2Loss(q.unsqueeze(0), g, ones, sse, true, true, true)
+                  .item<double>(),
+              expected, 1e-4);
+
+  // Exact predictions: zero loss and a finite (zero) gradient.
+  torch::Tensor exact = g.clone().requires_grad_(true);
+  const torch::Tensor zero = TrajectoryL2Loss(exact, g, ones, true, true);
+  zero.backward();
+  EXPECT_NEAR(zero.item<double>(), 0.0, 1e-5);
+  EXPECT_TRUE(torch::isfinite(exact.grad()).all().item<bool>());
+  EXPECT_NEAR(exact.grad().abs().max().item<double>(), 0.0, 1e-6);
+}
+
 TEST(LossesTest, VarietyTakesMinimumPerWindow) {
   torch::manual_seed(15);
   const torch::Tensor sse =
