@@ -174,6 +174,77 @@ TEST_F(DcmTrainCliTest, MalformedAnnotationIsRefusedWithFileAndLine) {
       << r.err;
 }
 
+// The training-recipe flags reach the saved model's configuration, and
+// results.json holds the selected model's per-scene validation errors beside
+// constant velocity's (the numbers settings are chosen by).
+TEST_F(DcmTrainCliTest, TrainRecipeFlagsAndValidationResults) {
+  const std::string out = *dir_ + "/recipe";
+  const CommandResult r = RunCommand(
+      Train() + " train" + SynthFlags() + " --row sgan --epochs 1 --out " +
+      out + " --traj-loss ade --w-traj 2 --w-score 0.5 --ema-decay 0.9" +
+      " --best-of 2 --val-samples 1");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream model_json(out + "/best/model.json");
+  const nlohmann::json model = nlohmann::json::parse(model_json);
+  const nlohmann::json& config = model["config"];
+  EXPECT_EQ(config["traj_loss_ade"], true) << model.dump();
+  EXPECT_EQ(config["w_traj"], 2.0);
+  EXPECT_EQ(config["w_score"], 0.5);
+
+  std::ifstream results_json(out + "/results.json");
+  const nlohmann::json results = nlohmann::json::parse(results_json);
+  const nlohmann::json& val = results["validation"]["models"];
+  ASSERT_EQ(val.size(), 2u) << results.dump();
+  EXPECT_EQ(val[0]["model"], "cv");
+  EXPECT_EQ(val[0]["split"], "val");
+  EXPECT_EQ(val[1]["model"], "sgan");
+  // CV's validation numbers are what `eval --split val` reports.
+  const std::string eval_json = *dir_ + "/eval_val.json";
+  const CommandResult e = RunCommand(Train() + " eval" + SynthFlags() +
+                                     " --model cv --split val --json " +
+                                     eval_json);
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  std::ifstream eval_in(eval_json);
+  const nlohmann::json cv = nlohmann::json::parse(eval_in)["models"][0];
+  EXPECT_EQ(val[0]["scenes"]["synth"]["pixels"]["ade"],
+            cv["scenes"]["synth"]["pixels"]["ade"]);
+  EXPECT_GT(val[1]["scenes"]["synth"]["pixels"]["ade"].get<double>(), 0.0);
+
+  const CommandResult bad = RunCommand(Train() + " train" + SynthFlags() +
+                                       " --row sgan --out " + out +
+                                       "_bad --traj-loss l1");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.err.find("--traj-loss"), std::string::npos) << bad.err;
+}
+
+// `experiment --quick` with a short row list: the table (test and
+// validation splits) and table1.json with what training did per row.
+TEST_F(DcmTrainCliTest, QuickExperimentWritesTablesAndPerRowTraining) {
+  const std::string out = *dir_ + "/experiment";
+  const CommandResult r = RunCommand(
+      Train() + " experiment --quick --rows linear,cv,sgan --best-of 2 --out " +
+      out);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream md(out + "/table1.md");
+  const std::string table((std::istreambuf_iterator<char>(md)),
+                          std::istreambuf_iterator<char>());
+  EXPECT_NE(table.find("validation split"), std::string::npos) << table;
+  std::ifstream in(out + "/table1.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  for (const char* split : {"single", "best_of", "validation"}) {
+    ASSERT_EQ(j[split]["models"].size(), 3u) << split;
+    EXPECT_EQ(j[split]["models"][2]["model"], "sgan") << split;
+  }
+  EXPECT_EQ(j["validation"]["models"][1]["split"], "val");
+  EXPECT_EQ(j["single"]["models"][1]["split"], "test");
+  const nlohmann::json& sgan = j["training"]["sgan"];
+  EXPECT_EQ(sgan["epochs_run"], 3) << j["training"].dump();  // --quick: 3
+  EXPECT_GE(sgan["best_epoch"].get<int>(), 1);
+  EXPECT_LE(sgan["best_epoch"].get<int>(), 3);
+  EXPECT_GT(sgan["best_val_ade_px"].get<double>(), 0.0);
+  EXPECT_FALSE(j["training"].contains("cv"));
+}
+
 TEST_F(DcmTrainCliTest, SameSeedGivesTheSameBytes) {
   const std::string again = *dir_ + "/again";
   const CommandResult r =

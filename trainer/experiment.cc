@@ -76,20 +76,34 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.residual_decoder >= 0) c.residual_decoder = o.residual_decoder == 1;
   if (o.patch_jitter_px >= 0) c.patch_jitter_px = o.patch_jitter_px;
   if (o.map_init_std >= 0) c.map_init_std = o.map_init_std;
+  if (o.w_score >= 0) c.w_score = o.w_score;
+  if (o.w_traj >= 0) c.w_traj = o.w_traj;
+  if (o.traj_loss == "ade") {
+    c.traj_loss_ade = true;
+  } else if (o.traj_loss == "rel-l2") {
+    c.traj_loss_ade = false;
+  } else if (!o.traj_loss.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "traj_loss must be 'ade' or 'rel-l2', got '", o.traj_loss, "'"));
+  }
   RETURN_IF_ERROR(predictor::ValidateModelConfig(c));
   return c;
 }
 
 struct RowOutcome {
   EvaluationResult single;
+  // The selected model on the validation split, single sample, per scene
+  // (for choosing settings without looking at the test split).
+  EvaluationResult validation;
   EvaluationResult best_of;
   TrainResult train;
 };
 
 absl::StatusOr<EvaluationResult> EvaluateSplit(
-    WindowPredictor& model, const std::vector<SceneData>& scenes, int samples) {
+    WindowPredictor& model, const std::vector<SceneData>& scenes, int samples,
+    Split split = Split::kTest) {
   EvaluateOptions eval;
-  eval.split = Split::kTest;
+  eval.split = split;
   eval.num_samples = samples;
   return Evaluate(model, scenes, eval);
 }
@@ -125,6 +139,8 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
                    LoadLearnedPredictor(outcome.train.best_dir, options.row,
                                         train.threads, train.seed));
   ASSIGN_OR_RETURN(outcome.single, EvaluateSplit(*model, loaded.scenes, 1));
+  ASSIGN_OR_RETURN(outcome.validation,
+                   EvaluateSplit(*model, loaded.scenes, 1, Split::kVal));
   ASSIGN_OR_RETURN(outcome.best_of,
                    EvaluateSplit(*model, loaded.scenes, options.best_of));
   RETURN_IF_ERROR(WriteExamples(*model, loaded, options.scenes.data_root,
@@ -179,17 +195,25 @@ absl::Status RunTrain(const TrainCommandOptions& options) {
   ASSIGN_OR_RETURN(auto cv, MakeBaseline("cv"));
   ASSIGN_OR_RETURN(const EvaluationResult cv_result,
                    EvaluateSplit(*cv, loaded.scenes, 1));
+  ASSIGN_OR_RETURN(const EvaluationResult cv_val,
+                   EvaluateSplit(*cv, loaded.scenes, 1, Split::kVal));
   const std::vector<EvaluationResult> single = {cv_result, outcome.single};
   const std::vector<EvaluationResult> best = {cv_result, outcome.best_of};
+  const std::vector<EvaluationResult> val = {cv_val, outcome.validation};
   std::printf("ADE / FDE in pixels, test split, single sample\n%s\n",
               FormatTable(single, false).c_str());
   std::printf("best of %d\n%s", options.best_of,
               FormatTable(best, false).c_str());
   RETURN_IF_ERROR(
-      WriteFileAtomically(options.train.out_dir + "/results.md",
-                          TableMarkdown(single, best, options.best_of)));
+      WriteFileAtomically(
+          options.train.out_dir + "/results.md",
+          absl::StrCat(TableMarkdown(single, best, options.best_of),
+                       "\n## ADE / FDE in pixels, validation split (the "
+                       "selected model), single sample\n\n",
+                       FormatMarkdownTable(val, false))));
   nlohmann::json j = {{"single", ResultsToJson(single)},
-                      {"best_of", ResultsToJson(best)}};
+                      {"best_of", ResultsToJson(best)},
+                      {"validation", ResultsToJson(val)}};
   return WriteFileAtomically(options.train.out_dir + "/results.json",
                              j.dump(2) + "\n");
 }
@@ -220,13 +244,18 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
     return absl::InvalidArgumentError("--data-root is required (or --quick)");
   }
   ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(learned.scenes));
-  std::vector<EvaluationResult> single, best;
+  std::vector<EvaluationResult> single, best, validation;
+  // Per learned row: what training did (epochs run, the selected epoch).
+  nlohmann::json training = nlohmann::json::object();
   for (const std::string& row : options.rows) {
     if (row == "linear" || row == "cv") {
       ASSIGN_OR_RETURN(auto model, MakeBaseline(row));
       spdlog::info("row {}: evaluating", row);
       ASSIGN_OR_RETURN(EvaluationResult r,
                        EvaluateSplit(*model, loaded.scenes, 1));
+      ASSIGN_OR_RETURN(EvaluationResult v,
+                       EvaluateSplit(*model, loaded.scenes, 1, Split::kVal));
+      validation.push_back(v);
       RETURN_IF_ERROR(WriteExamples(*model, loaded, learned.scenes.data_root,
                                     options.out_dir + "/predictions"));
       single.push_back(r);
@@ -243,6 +272,13 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
                          options.out_dir));
     single.push_back(outcome.single);
     best.push_back(outcome.best_of);
+    validation.push_back(outcome.validation);
+    training[row] = {{"epochs_run", outcome.train.history.size()},
+                     {"best_epoch", outcome.train.best_epoch},
+                     {"best_val_ade_px", outcome.train.best_val_ade},
+                     {"best_val_fde_px", outcome.train.best_val_fde},
+                     {"patience_stopped", outcome.train.patience_stopped},
+                     {"time_limit_stopped", outcome.train.stopped_early}};
     std::printf("%s\n", FormatTable(single, false).c_str());
     // The table so far, so a long run can be watched (and survives a stop).
     RETURN_IF_ERROR(
@@ -253,14 +289,21 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
       "ADE / FDE in pixels, test split, single sample\n%s\nbest of %d\n%s",
       FormatTable(single, false).c_str(), learned.best_of,
       FormatTable(best, false).c_str());
-  RETURN_IF_ERROR(
-      WriteFileAtomically(options.out_dir + "/table1.md",
-                          TableMarkdown(single, best, learned.best_of)));
-  nlohmann::json j = {
-      {"single", ResultsToJson(single)}, {"best_of", ResultsToJson(best)},
-      {"best_of_k", learned.best_of},    {"training_data", loaded.data},
-      {"source_commit", SourceCommit()}, {"epochs", learned.train.epochs},
-      {"quick", options.quick}};
+  RETURN_IF_ERROR(WriteFileAtomically(
+      options.out_dir + "/table1.md",
+      absl::StrCat(TableMarkdown(single, best, learned.best_of),
+                   "\n## ADE / FDE in pixels, validation split (the selected "
+                   "models), single sample\n\n",
+                   FormatMarkdownTable(validation, false))));
+  nlohmann::json j = {{"single", ResultsToJson(single)},
+                      {"best_of", ResultsToJson(best)},
+                      {"validation", ResultsToJson(validation)},
+                      {"best_of_k", learned.best_of},
+                      {"training_data", loaded.data},
+                      {"source_commit", SourceCommit()},
+                      {"max_epochs", learned.train.epochs},
+                      {"training", training},
+                      {"quick", options.quick}};
   RETURN_IF_ERROR(
       WriteFileAtomically(options.out_dir + "/table1.json", j.dump(2) + "\n"));
   spdlog::info("wrote {}/table1.md and table1.json", options.out_dir);

@@ -31,6 +31,11 @@ struct TrainCommandOptions {
   double patch_jitter_px = -1;
   // ModelConfig::map_init_std when >= 0.
   double map_init_std = -1;
+  // ModelConfig::w_score / w_traj (w4 / w5) when >= 0.
+  double w_score = -1;
+  double w_traj = -1;
+  // "ade" or "rel-l2" sets ModelConfig::traj_loss_ade; empty keeps the row's.
+  std::string traj_loss;
   // Publish the selected model into this checkpoint store; empty = don't.
   std::string store_dir;
   // Test-split evaluation after training: best-of-K samples besides the

@@ -264,6 +264,64 @@ torch::Tensor BatchPatchJitter(const ModelConfig& config, uint64_t epoch_seed,
       1, torch::tensor(rows, torch::TensorOptions().dtype(torch::kInt64)));
 }
 
+// The exponential moving average of a set of parameters (TrainOptions::
+// ema_decay), and swapping it in for validation and saving.
+class WeightAverage {
+ public:
+  WeightAverage(std::vector<torch::Tensor> params, double decay)
+      : params_(std::move(params)), decay_(decay) {
+    torch::NoGradGuard no_grad;
+    for (const torch::Tensor& p : params_) average_.push_back(p.detach().clone());
+  }
+  // After an optimiser step.
+  void Update() {
+    torch::NoGradGuard no_grad;
+    ++updates_;
+    const double d = std::min(
+        decay_, (1.0 + updates_) / (10.0 + static_cast<double>(updates_)));
+    for (size_t i = 0; i < params_.size(); ++i)
+      average_[i].mul_(d).add_(params_[i].detach(), 1.0 - d);
+  }
+  // Exchanges the model's weights with the average (twice = unchanged).
+  void Swap() {
+    torch::NoGradGuard no_grad;
+    for (size_t i = 0; i < params_.size(); ++i) {
+      torch::Tensor raw = params_[i].detach().clone();
+      params_[i].detach().copy_(average_[i]);
+      average_[i].copy_(raw);
+    }
+  }
+  void Save(const std::string& path) const {
+    std::vector<torch::Tensor> state = average_;
+    state.push_back(torch::tensor({updates_}, torch::kLong));
+    torch::save(state, path);
+  }
+  absl::Status Load(const std::string& path) {
+    std::vector<torch::Tensor> state;
+    torch::load(state, path);
+    if (state.size() != average_.size() + 1) {
+      return absl::DataLossError(absl::StrCat(
+          path, ": ", state.size() - 1, " averaged tensors, the model has ",
+          average_.size()));
+    }
+    for (size_t i = 0; i < average_.size(); ++i) {
+      if (state[i].sizes() != average_[i].sizes()) {
+        return absl::DataLossError(
+            absl::StrCat(path, ": averaged tensor ", i, " has the wrong shape"));
+      }
+      average_[i] = state[i];
+    }
+    updates_ = state.back().item<int64_t>();
+    return absl::OkStatus();
+  }
+
+ private:
+  std::vector<torch::Tensor> params_;
+  std::vector<torch::Tensor> average_;
+  const double decay_;
+  int64_t updates_ = 0;
+};
+
 nlohmann::json HistoryJson(const std::vector<EpochStats>& history) {
   nlohmann::json j = nlohmann::json::array();
   for (const EpochStats& e : history) {
@@ -416,6 +474,18 @@ absl::StatusOr<TrainResult> TrainImpl(
       options.map_weight_decay);
   torch::optim::Adam d_opt(model->discriminator_parameters(),
                            torch::optim::AdamOptions(options.d_learning_rate));
+  if (options.ema_decay < 0 || options.ema_decay >= 1) {
+    return absl::InvalidArgumentError("ema_decay must be in [0, 1)");
+  }
+  if (options.ema_decay > 0 && dist.world_size > 1) {
+    return absl::InvalidArgumentError(
+        "ema_decay needs a single process (world_size 1)");
+  }
+  std::unique_ptr<WeightAverage> average;
+  if (options.ema_decay > 0) {
+    average = std::make_unique<WeightAverage>(model->generator_parameters(),
+                                              options.ema_decay);
+  }
 
   const std::string state_dir = options.out_dir + "/state";
   const std::string best_dir = options.out_dir + "/best";
@@ -430,6 +500,14 @@ absl::StatusOr<TrainResult> TrainImpl(
     RETURN_IF_ERROR(model->Load(state_dir + "/model"));
     torch::load(*g_opt, state_dir + "/g_opt.pt");
     torch::load(d_opt, state_dir + "/d_opt.pt");
+    if (average != nullptr) {
+      if (!std::filesystem::exists(state_dir + "/ema.pt")) {
+        return absl::FailedPreconditionError(
+            "the saved state has no weight average (ema.pt): it was trained "
+            "without --ema-decay");
+      }
+      RETURN_IF_ERROR(average->Load(state_dir + "/ema.pt"));
+    }
     result.history = HistoryFromJson(state["history"]);
     result.best_epoch = state.value("best_epoch", -1);
     result.best_val_ade = state.value("best_val_ade", 0.0);
@@ -527,6 +605,7 @@ absl::StatusOr<TrainResult> TrainImpl(
       const StepLosses losses =
           TrainStep(*model, batch, aux, aux_generator, *g_opt, d_opt,
                     options.g_clip, options.d_clip, step);
+      if (average != nullptr) average->Update();
       stats.d_loss += losses.d_loss;
       stats.g_total += losses.g_total;
       stats.g_score += losses.g_score;
@@ -556,6 +635,8 @@ absl::StatusOr<TrainResult> TrainImpl(
     }
 
     model->train(false);
+    // Validate and save the averaged weights; the raw ones go on training.
+    if (average != nullptr) average->Swap();
     ASSIGN_OR_RETURN(torch::Tensor val_sums,
                      ValidationSums(*model, scenes, scales, Split::kVal,
                                     options.seed, owned,
@@ -580,6 +661,7 @@ absl::StatusOr<TrainResult> TrainImpl(
             WriteFileAtomically(best_dir + "/model.json", model_json));
       }
     }
+    if (average != nullptr) average->Swap();
     spdlog::info(
         "[{}] epoch {}/{} {:.1f}s  D {:.3f}  G {:.3f} (score {:.3f} traj "
         "{:.1f} img {:.3f} lab "
@@ -594,6 +676,7 @@ absl::StatusOr<TrainResult> TrainImpl(
       RETURN_IF_ERROR(model->Save(state_dir + "/model"));
       torch::save(*g_opt, state_dir + "/g_opt.pt");
       torch::save(d_opt, state_dir + "/d_opt.pt");
+      if (average != nullptr) average->Save(state_dir + "/ema.pt");
       const nlohmann::json state = {{"epoch", epoch},
                                     {"best_epoch", result.best_epoch},
                                     {"best_val_ade", result.best_val_ade},
@@ -891,11 +974,14 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
       pred_rel = samples.back();
       traj = predictor::VarietyL2Loss(torch::stack(samples), batch.pred_rel,
                                       batch.scale, batch.seq_start_end,
-                                      config.traj_loss_in_pixels);
+                                      config.traj_loss_in_pixels,
+                                      /*per_window=*/true,
+                                      config.traj_loss_ade);
     } else {
       pred_rel = model.generator()->forward(batch, maps, noise(0));
       traj = predictor::TrajectoryL2Loss(pred_rel, batch.pred_rel, batch.scale,
-                                         config.traj_loss_in_pixels);
+                                         config.traj_loss_in_pixels,
+                                         config.traj_loss_ade);
     }
     const torch::Tensor g_logits = model.discriminator()->forward(
         predictor::FullFakeAbs(batch, pred_rel),

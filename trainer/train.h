@@ -61,6 +61,13 @@ struct TrainOptions {
   // one draw made the per-epoch validation error jump by ~0.4 px between
   // epochs on the real data's small validation splits.
   int val_samples = 4;
+  // Exponential moving average of the generator-side weights (networks and
+  // maps) with this decay per step, 0 = off. When on, validation, model
+  // selection and the saved best model use the averaged weights while
+  // training continues on the raw ones (docs/training.md). The first steps
+  // use the smaller decay (1 + t) / (10 + t), so the average forgets the
+  // initialisation. Single process only.
+  double ema_decay = 0;
   // Print a progress bar per epoch (on stderr) when true.
   bool progress = true;
   // Name used in logs and files (e.g. "ours").

@@ -106,6 +106,46 @@ TEST_F(TrainTest, SameSeedSameModelAndResumeEqualsUninterrupted) {
   EXPECT_DOUBLE_EQ(resumed->history[1].g_total, straight->history[1].g_total);
 }
 
+// --ema-decay: validation (and so selection) sees the averaged weights while
+// training goes on with the raw ones, and a resumed run continues the
+// average.
+TEST_F(TrainTest, WeightAverageIsValidatedTrainingContinuesRawAndResumes) {
+  auto raw = Train(*training_, SmallRun("ema_raw", 2));
+  ASSERT_TRUE(raw.ok()) << raw.status();
+  TrainOptions ema = SmallRun("ema", 2);
+  ema.ema_decay = 0.9;
+  auto averaged = Train(*training_, ema);
+  ASSERT_TRUE(averaged.ok()) << averaged.status();
+  // The second epoch trained the very same raw weights (the swap for
+  // validation was undone exactly) ...
+  EXPECT_DOUBLE_EQ(averaged->history[1].g_total, raw->history[1].g_total);
+  // ... but what was validated differs.
+  EXPECT_NE(averaged->history[0].val_ade, raw->history[0].val_ade);
+  EXPECT_NE(averaged->history[1].val_ade, raw->history[1].val_ade);
+
+  TrainOptions first = SmallRun("ema_resumed", 1);
+  first.ema_decay = 0.9;
+  ASSERT_TRUE(Train(*training_, first).ok());
+  TrainOptions second = SmallRun("ema_resumed", 2);
+  second.ema_decay = 0.9;
+  second.resume = true;
+  auto resumed = Train(*training_, second);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_DOUBLE_EQ(resumed->history[1].val_ade, averaged->history[1].val_ade);
+
+  // A state trained without the average cannot resume with it.
+  TrainOptions mixed = SmallRun("ema_raw", 3);
+  mixed.ema_decay = 0.9;
+  mixed.resume = true;
+  auto refused = Train(*training_, mixed);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
+  TrainOptions bad = SmallRun("ema_bad", 1);
+  bad.ema_decay = 1.0;
+  EXPECT_EQ(Train(*training_, bad).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 // Early stopping: training ends once `patience` epochs have not improved the
 // best validation ADE, and a resumed run applies the rule to its history.
 TEST_F(TrainTest, PatienceStopsAfterEpochsWithoutImprovement) {

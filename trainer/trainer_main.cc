@@ -90,6 +90,21 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--map-init-std", o->map_init_std,
                   "Std of the maps' Gaussian initialisation (default: the "
                   "model's)");
+  cmd->add_option("--ema-decay", t.ema_decay,
+                  "Validate, select and save an exponential moving average "
+                  "of the generator's weights with this decay per step (0 = "
+                  "off; single process)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.9999));
+  cmd->add_option("--w-score", o->w_score,
+                  "Weight w4 of the adversarial term L_score (default: the "
+                  "model's, 1)");
+  cmd->add_option("--w-traj", o->w_traj,
+                  "Weight w5 of L_traj (default: the model's, 0.1)");
+  cmd->add_option("--traj-loss", o->traj_loss,
+                  "L_traj: rel-l2 (SGAN's squared displacement errors, "
+                  "default) or ade (mean position error, the metric)")
+      ->check(CLI::IsMember({"rel-l2", "ade"}));
   cmd->add_option("--patience", t.patience,
                   "Stop when validation ADE has not improved for this many "
                   "epochs (0 = run all epochs)")
