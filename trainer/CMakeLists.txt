@@ -33,25 +33,26 @@ dcm_target_warnings(dcm_trainer)
 find_package(Gloo REQUIRED)
 target_link_libraries(dcm_trainer PRIVATE gloo)
 
-# The commit recorded in checkpoint manifests (as of configure time).
-execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD
-  OUTPUT_VARIABLE DCM_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} status --porcelain --untracked-files=no
-  OUTPUT_VARIABLE DCM_GIT_DIRTY OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT DCM_GIT_COMMIT)
-  set(DCM_GIT_COMMIT "unknown")
-elseif(DCM_GIT_DIRTY)
-  string(APPEND DCM_GIT_COMMIT "-dirty")
-endif()
-set_source_files_properties(publish.cc PROPERTIES
-  COMPILE_DEFINITIONS "DCM_SOURCE_COMMIT=\"${DCM_GIT_COMMIT}\"")
+# The commit recorded in checkpoint manifests, found at every build
+# (cmake/SourceCommit.cmake): a configure-time value went stale with each
+# new commit built incrementally.
+set(DCM_SOURCE_COMMIT_CC ${CMAKE_CURRENT_BINARY_DIR}/source_commit.cc)
+add_custom_target(dcm_source_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${DCM_SOURCE_COMMIT_CC}
+          -P ${PROJECT_SOURCE_DIR}/cmake/SourceCommit.cmake
+  BYPRODUCTS ${DCM_SOURCE_COMMIT_CC}
+  COMMENT "Recording the source commit"
+  VERBATIM)
+target_sources(dcm_trainer PRIVATE ${DCM_SOURCE_COMMIT_CC})
+add_dependencies(dcm_trainer dcm_source_commit)
 
 add_executable(dcm-train trainer_main.cc)
 target_link_libraries(dcm-train PRIVATE dcm::trainer CLI11::CLI11)
 
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME trainer_test
-    SOURCES distributed_test.cc plots_test.cc readers_test.cc scene_spec_test.cc windows_test.cc
+    SOURCES distributed_test.cc plots_test.cc publish_test.cc readers_test.cc scene_spec_test.cc
+            windows_test.cc
     DEPS dcm::trainer)
   # The LibTorch training tests, in one executable (each torch process costs
   # ~0.5 s to start).

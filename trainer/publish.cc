@@ -28,8 +28,6 @@ absl::Status CopyFile(const std::string& from, const std::string& to) {
 
 }  // namespace
 
-const char* SourceCommit() { return DCM_SOURCE_COMMIT; }
-
 absl::StatusOr<PublishedVersions> PublishModel(const std::string& model_dir,
                                                const std::string& store_root,
                                                const nlohmann::json& metadata) {

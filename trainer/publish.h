@@ -29,7 +29,9 @@ absl::StatusOr<PublishedVersions> PublishModel(const std::string& model_dir,
                                                const std::string& store_root,
                                                const nlohmann::json& metadata);
 
-// The source commit the binary was configured from ("unknown" outside git).
+// The source commit the binary was built from: 12 hex digits, with "-dirty"
+// when tracked files differed from it, "unknown" outside git. Found at every
+// build (cmake/SourceCommit.cmake).
 const char* SourceCommit();
 
 }  // namespace dcm::trainer
