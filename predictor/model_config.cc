@@ -33,6 +33,7 @@ namespace {
   X(map_init_std, double)          \
   X(patch_size, int)               \
   X(patch_jitter_px, double)       \
+  X(map_predictor_grad, double)    \
   X(map_embedding_dim, int)        \
   X(aux_patch_size, int)           \
   X(aux_patches_per_scene, int)    \
@@ -130,6 +131,8 @@ absl::Status ValidateModelConfig(const ModelConfig& c) {
   if (!(c.map_init_std >= 0.0)) return Bad("map_init_std", "must be >= 0");
   if (!(c.patch_jitter_px >= 0.0))
     return Bad("patch_jitter_px", "must be >= 0");
+  if (!(c.map_predictor_grad >= 0.0 && c.map_predictor_grad <= 1.0))
+    return Bad("map_predictor_grad", "must be in [0, 1]");
   if (c.use_labels && !c.use_maps)
     return Bad("use_labels", "requires use_maps");
   struct W {

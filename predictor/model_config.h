@@ -84,6 +84,13 @@ struct ModelConfig {
   // the maps memorise the training tracks pixel by pixel (docs/training.md).
   // 0 = off (the paper).
   double patch_jitter_px = 0;
+  // How much of the predictor's gradient (L_traj, L_score through the
+  // generator's patches) reaches the maps: 1 = all (the paper), 0 = none, so
+  // the maps learn only from the auxiliary losses (image, labels, sparsity)
+  // and cannot memorise training tracks; the generator still reads them.
+  // In between, the gradient is scaled. Training only: the forward values are
+  // the same for every setting (docs/training.md).
+  double map_predictor_grad = 1.0;
   // Size of MapDecoder_P's output e_m (concatenated with e_t).
   int map_embedding_dim = 16;
   // Random patches per scene for L_image / L_labels / L_sparsity, and their

@@ -32,6 +32,7 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   c.w_traj = 0.25;
   c.residual_decoder = false;
   c.patch_jitter_px = 7.5;
+  c.map_predictor_grad = 0.25;
   const nlohmann::json j = ModelConfigToJson(c);
   EXPECT_EQ(j.at("noise_mix"), "per_agent");
   auto back = ModelConfigFromJson(j);
@@ -41,6 +42,7 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   EXPECT_EQ(back->map_features, 3);
   EXPECT_FALSE(back->residual_decoder);
   EXPECT_DOUBLE_EQ(back->patch_jitter_px, 7.5);
+  EXPECT_DOUBLE_EQ(back->map_predictor_grad, 0.25);
 }
 
 TEST(ModelConfigTest, MissingFieldsKeepDefaults) {
@@ -89,6 +91,17 @@ TEST(ModelConfigTest, ErrorsNameTheField) {
   ASSERT_FALSE(jitter.ok());
   EXPECT_NE(jitter.status().message().find("patch_jitter_px"),
             std::string::npos);
+
+  for (double share : {-0.1, 1.5}) {
+    auto grad = ModelConfigFromJson(
+        nlohmann::json{{"map_predictor_grad", share}});
+    ASSERT_FALSE(grad.ok()) << share;
+    EXPECT_NE(grad.status().message().find("map_predictor_grad"),
+              std::string::npos);
+  }
+  auto old = ModelConfigFromJson(nlohmann::json::object());
+  ASSERT_TRUE(old.ok());
+  EXPECT_EQ(old->map_predictor_grad, 1.0);  // configs before the field
 
   EXPECT_FALSE(ModelConfigFromJson(nlohmann::json::array()).ok());
 }

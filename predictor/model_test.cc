@@ -36,6 +36,15 @@ struct RowSetup {
   ContextMaps maps{nullptr};
 };
 
+// Two 60 x 80 maps with the config's features, N(0, 0.1^2).
+ContextMaps TwoMaps(const ModelConfig& c) {
+  ContextMaps maps(
+      ContextMapsOptions{.features = c.map_features, .init_std = 0.1});
+  maps->AddScene(60, 80);
+  maps->AddScene(60, 80);
+  return maps;
+}
+
 const auto* const kEnv =
     ::testing::AddGlobalTestEnvironment(new testing::TorchThreadsEnvironment);
 
@@ -476,10 +485,7 @@ TEST(PatchSelectionTest, NoGradCropEqualsGatherCrop) {
 TEST(GeneratorTest, ShapesAndFiniteGradientsReachMapOnlyAtUsedPatches) {
   torch::manual_seed(10);
   const ModelConfig c = SmallConfig();
-  ContextMaps maps(
-      ContextMapsOptions{.features = c.map_features, .init_std = 0.1});
-  maps->AddScene(60, 80);
-  maps->AddScene(60, 80);
+  ContextMaps maps = TwoMaps(c);
   TrajectoryGenerator g(c);
   RandomizeOutputLayer(g);
   const TrajectoryBatch batch = MakeBatch({3, 1, 2}, c.obs_len, c.pred_len);
@@ -507,6 +513,47 @@ TEST(GeneratorTest, ShapesAndFiniteGradientsReachMapOnlyAtUsedPatches) {
               0.95 * mask.sum().item<double>())
         << s;
   }
+}
+
+// map_predictor_grad scales only the gradient that L_traj sends into the
+// maps: the predictions and the networks' gradients stay the same, the maps'
+// gradient is 0 at 0 and exactly half at 0.5.
+TEST(GeneratorTest, MapPredictorGradScalesOnlyTheMapsGradient) {
+  const TrajectoryBatch batch = MakeBatch({3, 2}, 10, 8);
+  struct Run {
+    torch::Tensor pred, map_grad, net_grad;
+  };
+  auto run = [&](double share) {
+    torch::manual_seed(16);
+    ModelConfig c = SmallConfig();
+    c.map_predictor_grad = share;
+    ContextMaps maps = TwoMaps(c);
+    TrajectoryGenerator g(c);
+    RandomizeOutputLayer(g);
+    const torch::Tensor z = SampleNoise(c, batch);
+    Run r;
+    r.pred = g(batch, maps.get(), z);
+    TrajectoryL2Loss(r.pred, batch.pred_rel, batch.scale).backward();
+    // At 0 the maps are not in the graph: no gradient at all.
+    auto grad_or_zero = [&](int64_t s) {
+      const torch::Tensor& m = maps->map(s);
+      return m.grad().defined() ? m.grad().flatten()
+                                : torch::zeros({m.numel()});
+    };
+    r.map_grad = torch::cat({grad_or_zero(0), grad_or_zero(1)});
+    std::vector<torch::Tensor> grads;
+    for (const auto& p : g->parameters()) grads.push_back(p.grad().flatten());
+    r.net_grad = torch::cat(grads);
+    return r;
+  };
+  const Run full = run(1.0), half = run(0.5), none = run(0.0);
+  ASSERT_GT(full.map_grad.abs().sum().item<double>(), 0.0);
+  for (const Run* r : {&half, &none}) {
+    EXPECT_TRUE(torch::equal(r->pred, full.pred));
+    EXPECT_TRUE(torch::allclose(r->net_grad, full.net_grad, 1e-5, 1e-7));
+  }
+  EXPECT_TRUE(torch::allclose(half.map_grad, 0.5 * full.map_grad, 1e-5, 1e-9));
+  EXPECT_EQ(none.map_grad.abs().sum().item<double>(), 0.0);
 }
 
 TEST(GeneratorTest, NoiseControlsOutputAndAllRowsRun) {

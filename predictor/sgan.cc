@@ -387,8 +387,15 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
     const torch::Tensor at = batch.patch_offset.defined()
                                  ? batch.obs_abs + batch.patch_offset
                                  : batch.obs_abs;
-    const torch::Tensor patches = maps->Select(
+    torch::Tensor patches = maps->Select(
         batch.scene.repeat({o}), at.reshape({o * b, 2}), c.patch_size);
+    if (c.map_predictor_grad < 1.0 && patches.requires_grad()) {
+      // Same values; the maps get map_predictor_grad x the gradient.
+      const torch::Tensor held = patches.detach();
+      patches = c.map_predictor_grad == 0.0
+                    ? held
+                    : held + c.map_predictor_grad * (patches - held);
+    }
     const torch::Tensor e_m =
         map_decoder_(patches).view({o, b, c.map_embedding_dim});
     enc_in = torch::cat({enc_in, e_m}, 2);

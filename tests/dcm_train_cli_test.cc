@@ -182,7 +182,7 @@ TEST_F(DcmTrainCliTest, TrainRecipeFlagsAndValidationResults) {
   const CommandResult r = RunCommand(
       Train() + " train" + SynthFlags() + " --row sgan --epochs 1 --out " +
       out + " --traj-loss ade --w-traj 2 --w-score 0.5 --ema-decay 0.9" +
-      " --best-of 2 --val-samples 1");
+      " --best-of 2 --val-samples 1 --map-predictor-grad 0.5 --patch-size 12");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::ifstream model_json(out + "/best/model.json");
   const nlohmann::json model = nlohmann::json::parse(model_json);
@@ -190,6 +190,8 @@ TEST_F(DcmTrainCliTest, TrainRecipeFlagsAndValidationResults) {
   EXPECT_EQ(config["traj_loss_ade"], true) << model.dump();
   EXPECT_EQ(config["w_traj"], 2.0);
   EXPECT_EQ(config["w_score"], 0.5);
+  EXPECT_EQ(config["map_predictor_grad"], 0.5);
+  EXPECT_EQ(config["patch_size"], 12);
 
   std::ifstream results_json(out + "/results.json");
   const nlohmann::json results = nlohmann::json::parse(results_json);
@@ -215,6 +217,54 @@ TEST_F(DcmTrainCliTest, TrainRecipeFlagsAndValidationResults) {
                                        "_bad --traj-loss l1");
   EXPECT_NE(bad.exit_code, 0);
   EXPECT_NE(bad.err.find("--traj-loss"), std::string::npos) << bad.err;
+  const CommandResult share = RunCommand(
+      Train() + " train" + SynthFlags() + " --row ours --out " + out +
+      "_share --map-predictor-grad 1.5");
+  EXPECT_NE(share.exit_code, 0);
+  EXPECT_NE(share.err.find("--map-predictor-grad"), std::string::npos)
+      << share.err;
+}
+
+// `eval --checkpoint` evaluates a trained run's best model exactly as the
+// train command did (its first evaluation, the test split, same seed), and `--zero-maps` evaluates it
+// with the maps' content removed.
+TEST_F(DcmTrainCliTest, EvalCheckpointMatchesTrainAndZeroMapsChangesIt) {
+  const std::string out = *dir_ + "/ours1";
+  const CommandResult r = RunCommand(
+      Train() + " train" + SynthFlags() + " --row ours --epochs 1 --out " +
+      out + " --resnet-width 8 --aux-patches 1 --best-of 2 --val-samples 1");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream results_json(out + "/results.json");
+  const nlohmann::json trained =
+      nlohmann::json::parse(results_json)["single"]["models"][1];
+
+  auto eval = [&](const std::string& flags) {
+    const std::string json = *dir_ + "/ours1_eval.json";
+    std::filesystem::remove(json);
+    const CommandResult e =
+        RunCommand(Train() + " eval" + SynthFlags() + flags +
+                   " --json " + json);
+    EXPECT_EQ(e.exit_code, 0) << e.err;
+    std::ifstream in(json);
+    return nlohmann::json::parse(in)["models"];
+  };
+  const nlohmann::json plain = eval(" --checkpoint " + out + "/best");
+  ASSERT_EQ(plain.size(), 1u) << plain.dump();  // no baseline without --model
+  EXPECT_EQ(plain[0]["model"], "ours1");
+  EXPECT_EQ(plain[0]["scenes"]["synth"]["pixels"]["ade"],
+            trained["scenes"]["synth"]["pixels"]["ade"]);
+
+  const nlohmann::json zeroed =
+      eval(" --model cv --checkpoint " + out + "/best --zero-maps");
+  ASSERT_EQ(zeroed.size(), 2u) << zeroed.dump();
+  EXPECT_EQ(zeroed[1]["model"], "ours1-zero-maps");
+  EXPECT_NE(zeroed[1]["scenes"]["synth"]["pixels"]["ade"],
+            plain[0]["scenes"]["synth"]["pixels"]["ade"]);
+
+  const CommandResult missing = RunCommand(
+      Train() + " eval" + SynthFlags() + " --checkpoint " + *dir_ + "/nope");
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_NE(missing.err.find("nope"), std::string::npos) << missing.err;
 }
 
 // `experiment --quick` with a short row list: the table (test and

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <set>
 
 #include "absl/strings/str_cat.h"
@@ -17,6 +18,7 @@
 #include "trainer/evaluate.h"
 #include "trainer/render_data.h"
 #include "trainer/summary.h"
+#include "trainer/train.h"
 #include "trainer/windows.h"
 
 namespace dcm::trainer {
@@ -143,6 +145,20 @@ absl::Status RunEval(const EvalOptions& options) {
     ASSIGN_OR_RETURN(auto model, MakeBaseline(name));
     models.push_back(std::move(model));
   }
+  for (const std::string& dir : options.checkpoints) {
+    std::filesystem::path path = std::filesystem::path(dir).lexically_normal();
+    if (!path.has_filename()) path = path.parent_path();
+    std::string name = path.filename() == "best"
+                           ? path.parent_path().filename().string()
+                           : path.filename().string();
+    if (options.zero_maps) name += "-zero-maps";
+    ASSIGN_OR_RETURN(auto model,
+                     LoadLearnedPredictor(dir, name, /*threads=*/1,
+                                          /*seed=*/1, options.zero_maps));
+    models.push_back(std::move(model));
+  }
+  if (models.empty())
+    return absl::InvalidArgumentError("--model or --checkpoint: nothing to evaluate");
   ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs,
                    SelectScenes(options.scenes));
   std::vector<SceneData> scenes;

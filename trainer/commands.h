@@ -73,6 +73,11 @@ struct EvalOptions {
   SceneSelection scenes;
   // Baselines to evaluate ("linear", "cv"), one table column each.
   std::vector<std::string> models = {"linear"};
+  // Trained models to evaluate too: run directories' best/ (or any
+  // directory with a model.json), named by the run directory.
+  std::vector<std::string> checkpoints;
+  // Evaluate the checkpoints with their maps set to zero (an ablation).
+  bool zero_maps = false;
   // "train", "val" or "test".
   std::string split = "test";
   // Write the results as JSON here; empty = don't.

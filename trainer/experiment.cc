@@ -76,6 +76,8 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.residual_decoder >= 0) c.residual_decoder = o.residual_decoder == 1;
   if (o.patch_jitter_px >= 0) c.patch_jitter_px = o.patch_jitter_px;
   if (o.map_init_std >= 0) c.map_init_std = o.map_init_std;
+  if (o.map_predictor_grad >= 0) c.map_predictor_grad = o.map_predictor_grad;
+  if (o.patch_size > 0) c.patch_size = o.patch_size;
   if (o.w_score >= 0) c.w_score = o.w_score;
   if (o.w_traj >= 0) c.w_traj = o.w_traj;
   if (o.traj_loss == "ade") {
@@ -170,16 +172,27 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   return outcome;
 }
 
+// The test-split tables (pixels, metres, best of k) and, when `validation`
+// is not empty, the selected models' validation-split table.
 std::string TableMarkdown(const std::vector<EvaluationResult>& single,
-                          const std::vector<EvaluationResult>& best_of, int k) {
-  return absl::StrCat("## ADE / FDE in pixels, test split, single sample\n\n",
-                      FormatMarkdownTable(single, false),
-                      "\n## ADE / FDE in metres, single sample\n\n",
-                      FormatMarkdownTable(single, true),
-                      "\n## ADE / FDE in pixels, best of ", k,
-                      " samples (per agent; deterministic baselines repeat "
-                      "their single sample)\n\n",
-                      FormatMarkdownTable(best_of, false));
+                          const std::vector<EvaluationResult>& best_of, int k,
+                          const std::vector<EvaluationResult>& validation) {
+  std::string md = absl::StrCat(
+      "## ADE / FDE in pixels, test split, single sample\n\n",
+      FormatMarkdownTable(single, false),
+      "\n## ADE / FDE in metres, single sample\n\n",
+      FormatMarkdownTable(single, true), "\n## ADE / FDE in pixels, best of ",
+      k,
+      " samples (per agent; deterministic baselines repeat their single "
+      "sample)\n\n",
+      FormatMarkdownTable(best_of, false));
+  if (!validation.empty()) {
+    absl::StrAppend(&md,
+                    "\n## ADE / FDE in pixels, validation split (the selected "
+                    "models), single sample\n\n",
+                    FormatMarkdownTable(validation, false));
+  }
+  return md;
 }
 
 }  // namespace
@@ -207,10 +220,7 @@ absl::Status RunTrain(const TrainCommandOptions& options) {
   RETURN_IF_ERROR(
       WriteFileAtomically(
           options.train.out_dir + "/results.md",
-          absl::StrCat(TableMarkdown(single, best, options.best_of),
-                       "\n## ADE / FDE in pixels, validation split (the "
-                       "selected model), single sample\n\n",
-                       FormatMarkdownTable(val, false))));
+          TableMarkdown(single, best, options.best_of, val)));
   nlohmann::json j = {{"single", ResultsToJson(single)},
                       {"best_of", ResultsToJson(best)},
                       {"validation", ResultsToJson(val)}};
@@ -283,7 +293,7 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
     // The table so far, so a long run can be watched (and survives a stop).
     RETURN_IF_ERROR(
         WriteFileAtomically(options.out_dir + "/table1.md",
-                            TableMarkdown(single, best, learned.best_of)));
+                            TableMarkdown(single, best, learned.best_of, {})));
   }
   std::printf(
       "ADE / FDE in pixels, test split, single sample\n%s\nbest of %d\n%s",
@@ -291,10 +301,7 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
       FormatTable(best, false).c_str());
   RETURN_IF_ERROR(WriteFileAtomically(
       options.out_dir + "/table1.md",
-      absl::StrCat(TableMarkdown(single, best, learned.best_of),
-                   "\n## ADE / FDE in pixels, validation split (the selected "
-                   "models), single sample\n\n",
-                   FormatMarkdownTable(validation, false))));
+      TableMarkdown(single, best, learned.best_of, validation)));
   nlohmann::json j = {{"single", ResultsToJson(single)},
                       {"best_of", ResultsToJson(best)},
                       {"validation", ResultsToJson(validation)},

@@ -31,6 +31,11 @@ struct TrainCommandOptions {
   double patch_jitter_px = -1;
   // ModelConfig::map_init_std when >= 0.
   double map_init_std = -1;
+  // ModelConfig::map_predictor_grad when >= 0.
+  double map_predictor_grad = -1;
+  // ModelConfig::patch_size (the generator's and discriminator's map patch)
+  // when > 0.
+  int patch_size = 0;
   // ModelConfig::w_score / w_traj (w4 / w5) when >= 0.
   double w_score = -1;
   double w_traj = -1;

@@ -1062,7 +1062,7 @@ absl::StatusOr<TrainResult> Train(const std::vector<SceneTrainingData>& scenes,
 
 absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
     const std::string& model_dir, const std::string& name, int threads,
-    uint64_t seed) {
+    uint64_t seed, bool zero_maps) {
   return TorchCall(
       "loading model",
       [&]() -> absl::StatusOr<std::unique_ptr<WindowPredictor>> {
@@ -1074,6 +1074,11 @@ absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
                          DeepContextModel::Create(description.first, sizes));
         RETURN_IF_ERROR(model->Load(model_dir));
         model->train(false);
+        if (zero_maps && model->config().use_maps) {
+          torch::NoGradGuard no_grad;
+          for (int64_t i = 0; i < model->maps()->num_scenes(); ++i)
+            model->maps()->map(i).zero_();
+        }
         return std::unique_ptr<WindowPredictor>(
             std::make_unique<LearnedPredictor>(
                 name, std::move(model), std::move(description.second), seed));

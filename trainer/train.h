@@ -113,10 +113,12 @@ absl::StatusOr<TrainResult> Train(const std::vector<SceneTrainingData>& scenes,
 
 // Loads the model saved in `model_dir` (a TrainResult::best_dir) as a
 // WindowPredictor for the evaluation harness. It predicts scenes by name;
-// a scene it was not trained on is an error.
+// a scene it was not trained on is an error. `zero_maps` replaces every
+// scene's map by zeros after loading (an ablation: what the predictor loses
+// without the maps' content); a model without maps ignores it.
 absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
     const std::string& model_dir, const std::string& name, int threads,
-    uint64_t seed);
+    uint64_t seed, bool zero_maps = false);
 
 // Writes per scene of the model in `model_dir`: <scene>_map_pca.png (first
 // three principal components of the map as RGB), <scene>_map_labels.png

@@ -90,6 +90,15 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--map-init-std", o->map_init_std,
                   "Std of the maps' Gaussian initialisation (default: the "
                   "model's)");
+  cmd->add_option("--patch-size", o->patch_size,
+                  "Side (pixels) of the map patch the networks read at each "
+                  "position (default: the model's, 10, the paper's)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--map-predictor-grad", o->map_predictor_grad,
+                  "Share of the predictor's gradient that reaches the maps (1 "
+                  "= the paper; 0 = the maps learn from the auxiliary losses "
+                  "only)")
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--ema-decay", t.ema_decay,
                   "Validate, select and save an exponential moving average "
                   "of the generator's weights with this decay per step (0 = "
@@ -225,7 +234,8 @@ int main(int argc, char** argv) {
 
   dcm::trainer::EvalOptions eval;
   CLI::App* eval_cmd = app.add_subcommand(
-      "eval", "Evaluate baselines: the paper's Table I, ADE / FDE in pixels");
+      "eval",
+      "Evaluate baselines and trained models: ADE / FDE in pixels");
   AddSceneFlags(eval_cmd, &eval.scenes, /*data_root_required=*/true);
   eval_cmd
       ->add_option("--model", eval.models,
@@ -235,6 +245,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   eval_cmd->add_option("--split", eval.split, "train, val or test")
       ->capture_default_str();
+  eval_cmd->add_option("--checkpoint", eval.checkpoints,
+                       "Trained models to evaluate (comma separated): a run "
+                       "directory's best/; without --model only these")
+      ->delimiter(',');
+  eval_cmd->add_flag("--zero-maps", eval.zero_maps,
+                     "Evaluate the checkpoints with their maps set to zero");
   eval_cmd->add_option("--json", eval.json_path,
                        "Write the results as JSON to FILE");
   eval_cmd->add_option("--markdown", eval.markdown_path,
@@ -337,7 +353,11 @@ int main(int argc, char** argv) {
       experiment.quick_keeps_learned = experiment_epochs->count() > 0;
       status = dcm::trainer::RunExperiment(experiment);
     }
-    if (eval_cmd->parsed()) status = dcm::trainer::RunEval(eval);
+    if (eval_cmd->parsed()) {
+      if (eval_cmd->count("--model") == 0 && !eval.checkpoints.empty())
+        eval.models.clear();
+      status = dcm::trainer::RunEval(eval);
+    }
   } catch (const std::exception& e) {
     return Fail(e.what());
   }
