@@ -3,12 +3,16 @@
 // kiosk), a briefly trained model with context maps beats the same model
 // without maps (S-GAN-P) on held-out test windows.
 //
+// That the gain comes from the maps' content is checked too: Ours evaluated
+// with its maps set to zero (`dcm-train eval --zero-maps`) is worse than Ours.
+//
 // The margin is measured, not hoped for: docs/training.md ("Maps against no
 // maps") has the table over seeds, produced by this very test with
 // DCM_MAPS_TEST_SEEDS=1,2,3,4,5 (it prints one line per seed). The default
 // runs the seeds CI can afford.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -44,8 +48,14 @@ std::vector<uint64_t> Seeds() {
   return seeds;
 }
 
+struct TestAde {
+  double ade = NAN;
+  // The same model with its maps set to zero (NaN for a row without maps).
+  double ade_zero_maps = NAN;
+};
+
 // Trains `row` on the scene and returns its single-sample test ADE (pixels).
-double TrainAndTestAde(const std::string& row, uint64_t seed,
+TestAde TrainAndTestAde(const std::string& row, uint64_t seed,
                        const SceneData& scene,
                        const std::vector<SceneTrainingData>& training,
                        const std::string& out_dir) {
@@ -68,15 +78,22 @@ double TrainAndTestAde(const std::string& row, uint64_t seed,
   options.run_name = row;
   auto result = Train(training, options);
   EXPECT_TRUE(result.ok()) << result.status();
-  if (!result.ok()) return NAN;
-  auto model = LoadLearnedPredictor(result->best_dir, row, 1, seed);
-  EXPECT_TRUE(model.ok()) << model.status();
-  if (!model.ok()) return NAN;
-  EvaluateOptions eval;
-  eval.split = Split::kTest;
-  auto errors = Evaluate(**model, {scene}, eval);
-  EXPECT_TRUE(errors.ok()) << errors.status();
-  return errors.ok() ? errors->average_pixels.ade : NAN;
+  if (!result.ok()) return {};
+  auto test_ade = [&](bool zero_maps) {
+    auto model =
+        LoadLearnedPredictor(result->best_dir, row, 1, seed, zero_maps);
+    EXPECT_TRUE(model.ok()) << model.status();
+    if (!model.ok()) return double{NAN};
+    EvaluateOptions eval;
+    eval.split = Split::kTest;
+    auto errors = Evaluate(**model, {scene}, eval);
+    EXPECT_TRUE(errors.ok()) << errors.status();
+    return errors.ok() ? errors->average_pixels.ade : NAN;
+  };
+  TestAde out;
+  out.ade = test_ade(false);
+  if (options.model.use_maps) out.ade_zero_maps = test_ade(true);
+  return out;
 }
 
 TEST(MapsBenefitTest, MapsBeatNoMapsOnHeldOutWindowsOfASyntheticScene) {
@@ -96,14 +113,17 @@ TEST(MapsBenefitTest, MapsBeatNoMapsOnHeldOutWindowsOfASyntheticScene) {
 
     const std::string run = dir + "/run" + std::to_string(seed);
     const double no_maps =
-        TrainAndTestAde("sgan-p", seed, *scene, training, run + "/sgan-p");
-    const double maps =
+        TrainAndTestAde("sgan-p", seed, *scene, training, run + "/sgan-p").ade;
+    const TestAde ours =
         TrainAndTestAde("ours", seed, *scene, training, run + "/ours");
-    const double gain = (no_maps - maps) / no_maps;
-    std::printf("seed %llu: test ADE S-GAN-P %.2f px, Ours %.2f px, gain %.1f%%\n",
-                static_cast<unsigned long long>(seed), no_maps, maps,
-                100 * gain);
+    const double gain = (no_maps - ours.ade) / no_maps;
+    std::printf(
+        "seed %llu: test ADE S-GAN-P %.2f px, Ours %.2f px, gain %.1f%%; "
+        "Ours with zeroed maps %.2f px\n",
+        static_cast<unsigned long long>(seed), no_maps, ours.ade, 100 * gain,
+        ours.ade_zero_maps);
     EXPECT_GT(gain, kMinRelativeGain) << "seed " << seed;
+    EXPECT_GT(ours.ade_zero_maps, ours.ade) << "seed " << seed;
   }
   std::filesystem::remove_all(dir);
 }
