@@ -158,7 +158,8 @@ absl::Status RunEval(const EvalOptions& options) {
     models.push_back(std::move(model));
   }
   if (models.empty())
-    return absl::InvalidArgumentError("--model or --checkpoint: nothing to evaluate");
+    return absl::InvalidArgumentError(
+        "--model or --checkpoint: nothing to evaluate");
   ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs,
                    SelectScenes(options.scenes));
   std::vector<SceneData> scenes;
