@@ -172,12 +172,12 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   return outcome;
 }
 
-// The test-split tables (pixels, metres, best of k) and, when `validation`
-// is not empty, the selected models' validation-split table.
+// The test-split tables (pixels, metres, best of k) and the selected models'
+// validation-split table.
 std::string TableMarkdown(const std::vector<EvaluationResult>& single,
                           const std::vector<EvaluationResult>& best_of, int k,
                           const std::vector<EvaluationResult>& validation) {
-  std::string md = absl::StrCat(
+  return absl::StrCat(
       "## ADE / FDE in pixels, test split, single sample\n\n",
       FormatMarkdownTable(single, false),
       "\n## ADE / FDE in metres, single sample\n\n",
@@ -185,14 +185,10 @@ std::string TableMarkdown(const std::vector<EvaluationResult>& single,
       k,
       " samples (per agent; deterministic baselines repeat their single "
       "sample)\n\n",
-      FormatMarkdownTable(best_of, false));
-  if (!validation.empty()) {
-    absl::StrAppend(&md,
-                    "\n## ADE / FDE in pixels, validation split (the selected "
-                    "models), single sample\n\n",
-                    FormatMarkdownTable(validation, false));
-  }
-  return md;
+      FormatMarkdownTable(best_of, false),
+      "\n## ADE / FDE in pixels, validation split (the selected models), "
+      "single sample\n\n",
+      FormatMarkdownTable(validation, false));
 }
 
 }  // namespace
@@ -293,7 +289,8 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
     // The table so far, so a long run can be watched (and survives a stop).
     RETURN_IF_ERROR(
         WriteFileAtomically(options.out_dir + "/table1.md",
-                            TableMarkdown(single, best, learned.best_of, {})));
+                            TableMarkdown(single, best, learned.best_of,
+                                          validation)));
   }
   std::printf(
       "ADE / FDE in pixels, test split, single sample\n%s\nbest of %d\n%s",
