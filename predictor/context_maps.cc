@@ -56,10 +56,12 @@ absl::Status CheckTensor(const char* name, const torch::Tensor& t,
   return absl::OkStatus();
 }
 
-// CropPatches for a float map without autograd: row copies, zeros outside
-// the image (the same values as the gather path).
+// CropPatches for a float map without autograd: row copies (strided reads
+// for stride > 1), zeros outside the image (the same values as the gather
+// path).
 torch::Tensor CropPatchesNoGrad(const torch::Tensor& map,
-                                const torch::Tensor& top_left, int64_t size) {
+                                const torch::Tensor& top_left, int64_t size,
+                                int64_t stride) {
   const int64_t c = map.size(0), h = map.size(1), w = map.size(2);
   const int64_t n = top_left.size(0);
   const torch::Tensor src = map.contiguous();
@@ -70,20 +72,29 @@ torch::Tensor CropPatchesNoGrad(const torch::Tensor& map,
   float* o = out.data_ptr<float>();
   for (int64_t i = 0; i < n; ++i) {
     const int64_t x0 = corner[2 * i], y0 = corner[2 * i + 1];
-    // Columns [lo, hi) of the patch are inside the image.
-    const int64_t lo = std::clamp<int64_t>(-x0, 0, size);
-    const int64_t hi = std::clamp<int64_t>(w - x0, lo, size);
+    // Patch columns [lo, hi) are inside the image: 0 <= x0 + k * stride < w.
+    // (-x0 + stride - 1) / stride rounds up for -x0 > 0; the clamps cover
+    // the rest (x0 >= 0, or the patch entirely left or right of the image).
+    const int64_t lo =
+        x0 >= 0 ? 0 : std::clamp<int64_t>((-x0 + stride - 1) / stride, 0, size);
+    const int64_t hi =
+        x0 >= w ? lo
+                : std::clamp<int64_t>((w - x0 + stride - 1) / stride, lo, size);
     for (int64_t ch = 0; ch < c; ++ch) {
       for (int64_t r = 0; r < size; ++r) {
         float* dst = o + ((i * c + ch) * size + r) * size;
-        const int64_t y = y0 + r;
+        const int64_t y = y0 + r * stride;
         if (y < 0 || y >= h || lo == hi) {
           std::fill(dst, dst + size, 0.0f);
           continue;
         }
         std::fill(dst, dst + lo, 0.0f);
-        std::memcpy(dst + lo, m + (ch * h + y) * w + x0 + lo,
-                    sizeof(float) * (hi - lo));
+        const int64_t row = (ch * h + y) * w + x0;
+        if (stride == 1) {
+          std::memcpy(dst + lo, m + row + lo, sizeof(float) * (hi - lo));
+        } else {
+          for (int64_t k = lo; k < hi; ++k) dst[k] = m[row + k * stride];
+        }
         std::fill(dst + hi, dst + size, 0.0f);
       }
     }
@@ -170,20 +181,22 @@ absl::Status ValidateBatch(const TrajectoryBatch& b, int obs_len, int pred_len,
 }
 
 torch::Tensor CropPatches(const torch::Tensor& map,
-                          const torch::Tensor& top_left, int64_t size) {
+                          const torch::Tensor& top_left, int64_t size,
+                          int64_t stride) {
   TORCH_CHECK(map.dim() == 3, "CropPatches: map must be [C, H, W]");
   TORCH_CHECK(top_left.dim() == 2 && top_left.size(1) == 2,
               "CropPatches: top_left must be [N, 2]");
   TORCH_CHECK(size > 0, "CropPatches: size must be > 0");
+  TORCH_CHECK(stride > 0, "CropPatches: stride must be > 0");
   const int64_t c = map.size(0), h = map.size(1), w = map.size(2);
   const int64_t n = top_left.size(0);
   if (map.scalar_type() == torch::kFloat &&
       !(torch::GradMode::is_enabled() && map.requires_grad())) {
-    return CropPatchesNoGrad(map, top_left, size);
+    return CropPatchesNoGrad(map, top_left, size, stride);
   }
   const auto long_opts = torch::TensorOptions().dtype(torch::kLong);
   const torch::Tensor tl = top_left.to(torch::kLong);
-  const torch::Tensor ar = torch::arange(size, long_opts);
+  const torch::Tensor ar = torch::arange(size, long_opts) * stride;
   const torch::Tensor rows = tl.select(1, 1).unsqueeze(1) + ar;  // [N, s]
   const torch::Tensor cols = tl.select(1, 0).unsqueeze(1) + ar;  // [N, s]
   const torch::Tensor valid =
@@ -197,19 +210,23 @@ torch::Tensor CropPatches(const torch::Tensor& map,
   return (gathered * valid.unsqueeze(1).to(map.scalar_type())).contiguous();
 }
 
-torch::Tensor PatchCorners(const torch::Tensor& centres, int64_t patch_size) {
+torch::Tensor PatchCorners(const torch::Tensor& centres, int64_t patch_size,
+                           int64_t stride) {
   TORCH_CHECK(centres.dim() == 2 && centres.size(1) == 2,
               "PatchCorners: centres must be [N, 2]");
+  TORCH_CHECK(stride > 0, "PatchCorners: stride must be > 0");
   // Clamp first so non-finite or absurd positions cannot overflow int64; such
   // patches are simply all padding.
   torch::Tensor c =
       torch::nan_to_num(centres.to(torch::kDouble), 0.0).clamp(-1e7, 1e7);
-  return torch::floor(c + 0.5).to(torch::kLong) - patch_size / 2;
+  return torch::floor(c + 0.5).to(torch::kLong) - (patch_size / 2) * stride;
 }
 
 torch::Tensor PatchSelection(const torch::Tensor& map,
-                             const torch::Tensor& centres, int64_t patch_size) {
-  return CropPatches(map, PatchCorners(centres, patch_size), patch_size);
+                             const torch::Tensor& centres, int64_t patch_size,
+                             int64_t stride) {
+  return CropPatches(map, PatchCorners(centres, patch_size, stride),
+                     patch_size, stride);
 }
 
 ContextMapsImpl::ContextMapsImpl(ContextMapsOptions options)
@@ -243,7 +260,8 @@ int64_t ContextMapsImpl::AddMap(torch::Tensor map) {
 
 torch::Tensor ContextMapsImpl::Select(const torch::Tensor& scene,
                                       const torch::Tensor& centres,
-                                      int64_t patch_size, bool detach) const {
+                                      int64_t patch_size, bool detach,
+                                      int64_t stride) const {
   TORCH_CHECK(scene.dim() == 1 && centres.dim() == 2 &&
                   centres.size(0) == scene.size(0),
               "ContextMaps::Select: scene [N] and centres [N, 2] expected");
@@ -253,7 +271,7 @@ torch::Tensor ContextMapsImpl::Select(const torch::Tensor& scene,
                 s, " out of range [0, ", num_scenes(), ")");
     return detach ? maps_[s].detach() : maps_[s];
   };
-  const torch::Tensor corners = PatchCorners(centres, patch_size);
+  const torch::Tensor corners = PatchCorners(centres, patch_size, stride);
   const torch::Tensor scene_l = scene.to(torch::kLong);
   if (scene_l.numel() == 0) {
     return torch::zeros({0, options_.features, patch_size, patch_size});
@@ -261,14 +279,16 @@ torch::Tensor ContextMapsImpl::Select(const torch::Tensor& scene,
   const torch::Tensor unique =
       std::get<0>(at::_unique(scene_l, /*sorted=*/true));
   if (unique.numel() == 1) {
-    return CropPatches(get(unique.item<int64_t>()), corners, patch_size);
+    return CropPatches(get(unique.item<int64_t>()), corners, patch_size,
+                       stride);
   }
   std::vector<torch::Tensor> pieces, order;
   auto u = unique.accessor<int64_t, 1>();
   for (int64_t k = 0; k < unique.numel(); ++k) {
     const torch::Tensor idx = (scene_l == u[k]).nonzero().squeeze(1);
     pieces.push_back(
-        CropPatches(get(u[k]), corners.index_select(0, idx), patch_size));
+        CropPatches(get(u[k]), corners.index_select(0, idx), patch_size,
+                    stride));
     order.push_back(idx);
   }
   const torch::Tensor perm = torch::cat(order);

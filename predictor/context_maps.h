@@ -55,26 +55,33 @@ absl::Status ValidateBatch(const TrajectoryBatch& batch, int obs_len,
                            int64_t num_scenes = -1);
 
 // Crops square patches of side `size` from `map` [C, H, W] (any float
-// dtype): patch n covers rows [top_left[n,1], +size) and columns
-// [top_left[n,0], +size); `top_left` is [N, 2] int64 (x = column, y = row).
-// Pixels outside the image read as 0 (zero padding) and get no gradient.
-// One gather (index_select), differentiable w.r.t. `map`; without autograd
-// (GradMode off or a map without grad) a float map is cropped by row copies
-// (same values). Returns [N, C, size, size].
+// dtype): patch n samples rows top_left[n,1] + i * stride and columns
+// top_left[n,0] + j * stride for i, j in [0, size); `top_left` is [N, 2]
+// int64 (x = column, y = row). stride = 1 is a plain crop; stride s > 1 reads
+// a size x size grid spread over a window of (size - 1) * s + 1 pixels (a
+// dilated read: the same values per patch, a wider view). Pixels outside the
+// image read as 0 (zero padding) and get no gradient. One gather
+// (index_select), differentiable w.r.t. `map`; without autograd (GradMode off
+// or a map without grad) a float map is cropped by copies (same values).
+// Returns [N, C, size, size].
 torch::Tensor CropPatches(const torch::Tensor& map,
-                          const torch::Tensor& top_left, int64_t size);
+                          const torch::Tensor& top_left, int64_t size,
+                          int64_t stride = 1);
 
 // Returns the top-left corners [N, 2] int64 of the size-p patches centred at
 // `centres` [N, 2] float (pixels, x = column): the centre pixel
 // c = round(centre) sits at patch index p / 2 (integer division), i.e. the
-// patch covers [c - p/2, c - p/2 + p). For p = 10: 5 pixels before the centre
-// pixel, the centre, 4 after.
-torch::Tensor PatchCorners(const torch::Tensor& centres, int64_t patch_size);
+// patch samples c + (k - p/2) * stride for k in [0, p). For p = 10, stride 1:
+// 5 pixels before the centre pixel, the centre, 4 after.
+torch::Tensor PatchCorners(const torch::Tensor& centres, int64_t patch_size,
+                           int64_t stride = 1);
 
 // The paper's PatchSelection(M_l, x): map [F, H, W], centres [N, 2] pixels
-// -> [N, F, p, p] = CropPatches(map, PatchCorners(centres, p), p).
+// -> [N, F, p, p] = CropPatches(map, PatchCorners(centres, p, s), p, s). The
+// paper's is stride 1 (ModelConfig::patch_stride).
 torch::Tensor PatchSelection(const torch::Tensor& map,
-                             const torch::Tensor& centres, int64_t patch_size);
+                             const torch::Tensor& centres, int64_t patch_size,
+                             int64_t stride = 1);
 
 struct ContextMapsOptions {
   // F_map, channels of every map.
@@ -109,10 +116,12 @@ class ContextMapsImpl : public torch::nn::Module {
 
   // PatchSelection over agents of different scenes: scene [N] int64,
   // centres [N, 2] float pixels -> [N, F, p, p]. Vectorised per scene (one
-  // gather per distinct scene in `scene`). With detach = true the maps enter
-  // detached (no gradient reaches them: the discriminator's read-only view).
+  // gather per distinct scene in `scene`), with PatchSelection's `stride`.
+  // With detach = true the maps enter detached (no gradient reaches them: the
+  // discriminator's read-only view).
   torch::Tensor Select(const torch::Tensor& scene, const torch::Tensor& centres,
-                       int64_t patch_size, bool detach = false) const;
+                       int64_t patch_size, bool detach = false,
+                       int64_t stride = 1) const;
 
   const ContextMapsOptions& options() const { return options_; }
 

@@ -32,6 +32,7 @@ namespace {
   X(map_features, int)             \
   X(map_init_std, double)          \
   X(patch_size, int)               \
+  X(patch_stride, int)             \
   X(patch_jitter_px, double)       \
   X(map_predictor_grad, double)    \
   X(map_embedding_dim, int)        \
@@ -108,6 +109,7 @@ absl::Status ValidateModelConfig(const ModelConfig& c) {
   DCM_CHECK_POSITIVE(disc_mlp_dim);
   DCM_CHECK_POSITIVE(map_features);
   DCM_CHECK_POSITIVE(patch_size);
+  DCM_CHECK_POSITIVE(patch_stride);
   DCM_CHECK_POSITIVE(map_embedding_dim);
   DCM_CHECK_POSITIVE(aux_patches_per_scene);
   DCM_CHECK_POSITIVE(resnet_base_width);

@@ -76,8 +76,14 @@ struct ModelConfig {
   int map_features = 2;
   // Standard deviation of the maps' Gaussian initialisation (mean 0).
   double map_init_std = 0.1;
-  // Side of the square patch C_{i,t} read at each position (pixels).
+  // Side of the square patch C_{i,t} read at each position (samples).
   int patch_size = 10;
+  // Spacing of the patch's samples in map pixels: 1 = a patch_size x
+  // patch_size crop (the paper); s > 1 = a dilated read of the same
+  // patch_size x patch_size samples spread over (patch_size - 1) * s + 1
+  // pixels, i.e. a wider view at the same cost (docs/model.md). Not in the
+  // paper.
+  int patch_stride = 1;
   // Training only: the generator reads each observed step's patch at the
   // position plus N(0, patch_jitter_px^2) pixels per axis (the trainer draws
   // it; inference reads the exact positions). Not in the paper: without it

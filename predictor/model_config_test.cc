@@ -10,6 +10,7 @@ TEST(ModelConfigTest, DefaultsArePaperAndSganP) {
   EXPECT_EQ(c.obs_len, 10);
   EXPECT_EQ(c.pred_len, 8);
   EXPECT_EQ(c.patch_size, 10);
+  EXPECT_EQ(c.patch_stride, 1);
   EXPECT_DOUBLE_EQ(c.w_image, 0.05);
   EXPECT_DOUBLE_EQ(c.w_labels, 0.05);
   EXPECT_DOUBLE_EQ(c.w_sparsity, 0.5);
@@ -33,6 +34,7 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   c.residual_decoder = false;
   c.patch_jitter_px = 7.5;
   c.map_predictor_grad = 0.25;
+  c.patch_stride = 3;
   const nlohmann::json j = ModelConfigToJson(c);
   EXPECT_EQ(j.at("noise_mix"), "per_agent");
   auto back = ModelConfigFromJson(j);
@@ -43,6 +45,7 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   EXPECT_FALSE(back->residual_decoder);
   EXPECT_DOUBLE_EQ(back->patch_jitter_px, 7.5);
   EXPECT_DOUBLE_EQ(back->map_predictor_grad, 0.25);
+  EXPECT_EQ(back->patch_stride, 3);
 }
 
 TEST(ModelConfigTest, MissingFieldsKeepDefaults) {
@@ -51,6 +54,7 @@ TEST(ModelConfigTest, MissingFieldsKeepDefaults) {
   EXPECT_EQ(c->patch_size, 12);
   EXPECT_EQ(c->obs_len, 10);
   EXPECT_DOUBLE_EQ(c->patch_jitter_px, 0.0);
+  EXPECT_EQ(c->patch_stride, 1);  // written before the field: the paper's
   // Written before the residual decoder existed: SGAN's decoder.
   EXPECT_TRUE(ModelConfig{}.residual_decoder);
   EXPECT_FALSE(c->residual_decoder);
@@ -70,6 +74,10 @@ TEST(ModelConfigTest, ErrorsNameTheField) {
   auto type = ModelConfigFromJson(nlohmann::json{{"use_maps", 1}});
   ASSERT_FALSE(type.ok());
   EXPECT_NE(type.status().message().find("use_maps"), std::string::npos);
+
+  auto stride = ModelConfigFromJson(nlohmann::json{{"patch_stride", 0}});
+  ASSERT_FALSE(stride.ok());
+  EXPECT_NE(stride.status().message().find("patch_stride"), std::string::npos);
 
   auto frac = ModelConfigFromJson(nlohmann::json{{"patch_size", 1.5}});
   ASSERT_FALSE(frac.ok());

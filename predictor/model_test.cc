@@ -48,22 +48,34 @@ ContextMaps TwoMaps(const ModelConfig& c) {
 const auto* const kEnv =
     ::testing::AddGlobalTestEnvironment(new testing::TorchThreadsEnvironment);
 
-// Naive crop: one patch at a time, pixel by pixel, zero outside.
+// Naive crop: one patch at a time, pixel by pixel, zero outside; sample
+// (r, q) reads pixel (centre + (r - p/2) * stride, centre + (q - p/2) * stride).
 torch::Tensor NaivePatch(const torch::Tensor& map, double x, double y,
-                         int64_t p) {
+                         int64_t p, int64_t stride = 1) {
   const int64_t c = map.size(0), h = map.size(1), w = map.size(2);
   const int64_t cx = static_cast<int64_t>(std::floor(x + 0.5));
   const int64_t cy = static_cast<int64_t>(std::floor(y + 0.5));
   torch::Tensor out = torch::zeros({c, p, p});
   for (int64_t r = 0; r < p; ++r) {
     for (int64_t q = 0; q < p; ++q) {
-      const int64_t row = cy - p / 2 + r, col = cx - p / 2 + q;
+      const int64_t row = cy + (r - p / 2) * stride;
+      const int64_t col = cx + (q - p / 2) * stride;
       if (row >= 0 && row < h && col >= 0 && col < w) {
         for (int64_t k = 0; k < c; ++k) out[k][r][q] = map[k][row][col];
       }
     }
   }
   return out;
+}
+
+// The points as an [N, 2] float tensor (x, y).
+torch::Tensor Centres(const std::vector<std::pair<float, float>>& pts) {
+  std::vector<float> flat;
+  for (auto [x, y] : pts) {
+    flat.push_back(x);
+    flat.push_back(y);
+  }
+  return torch::tensor(flat).view({-1, 2});
 }
 
 TEST(PatchSelectionTest, EqualsNaiveCropIncludingBordersAndCorners) {
@@ -75,12 +87,7 @@ TEST(PatchSelectionTest, EqualsNaiveCropIncludingBordersAndCorners) {
       {0, 0},     {w, 0},     {0, h},       {w, h},       {8, 0},
       {8, h},     {0, 6},     {w, 6},       {8.4f, 6.6f}, {-3, -2},
       {w + 4, 5}, {7, h + 9}, {2.5f, 3.5f}, {-30, 50},    {1.49f, 10.51f}};
-  std::vector<float> flat;
-  for (auto [x, y] : pts) {
-    flat.push_back(x);
-    flat.push_back(y);
-  }
-  const torch::Tensor centres = torch::tensor(flat).view({-1, 2});
+  const torch::Tensor centres = Centres(pts);
   for (int64_t p : {10, 5, 1}) {
     const torch::Tensor got = PatchSelection(map, centres, p);
     ASSERT_EQ(got.sizes(), (std::vector<int64_t>{
@@ -96,6 +103,45 @@ TEST(PatchSelectionTest, EqualsNaiveCropIncludingBordersAndCorners) {
       PatchSelection(map, torch::tensor({{8.f, 6.f}}), 10);
   EXPECT_TRUE(torch::equal(one[0].select(1, 5).select(1, 5),
                            map.select(1, 6).select(1, 8)));
+}
+
+// The dilated read (ModelConfig::patch_stride): the same p x p samples
+// spread over (p - 1) * stride + 1 pixels, against the naive loop, for the
+// gather (autograd) and the copy (no-grad) paths alike, borders included.
+TEST(PatchSelectionTest, StridedReadEqualsNaiveStridedCropOnBothPaths) {
+  torch::manual_seed(4);
+  const torch::Tensor map = torch::randn({2, 41, 53});
+  const float w = 52, h = 40;
+  const std::vector<std::pair<float, float>> pts = {
+      {0, 0},     {w, 0},      {0, h},     {w, h},        {26, 0},
+      {26, h},    {0, 20},     {w, 20},    {26.4f, 19.6f}, {-7, -5},
+      {w + 9, 5}, {7, h + 14}, {-31, 12},  {w + 30, 20},   {1.49f, 38.51f}};
+  const torch::Tensor centres = Centres(pts);
+  const torch::Tensor grad_map = map.clone().requires_grad_(true);
+  for (int64_t stride : {1, 2, 3, 4}) {
+    for (int64_t p : {10, 5, 1}) {
+      const torch::Tensor copied = PatchSelection(map, centres, p, stride);
+      const torch::Tensor gathered =
+          PatchSelection(grad_map, centres, p, stride);
+      ASSERT_TRUE(gathered.requires_grad());
+      for (size_t n = 0; n < pts.size(); ++n) {
+        const torch::Tensor want =
+            NaivePatch(map, pts[n].first, pts[n].second, p, stride);
+        EXPECT_TRUE(torch::equal(copied[n], want))
+            << "copy p=" << p << " stride=" << stride << " point " << n;
+        EXPECT_TRUE(torch::equal(gathered[n].detach(), want))
+            << "gather p=" << p << " stride=" << stride << " point " << n;
+      }
+    }
+  }
+  // The centre sample is still the centre pixel; its neighbour is 3 away.
+  const torch::Tensor one =
+      PatchSelection(map, torch::tensor({{26.f, 20.f}}), 10, 3);
+  EXPECT_TRUE(torch::equal(one[0].select(1, 5).select(1, 5),
+                           map.select(1, 20).select(1, 26)));
+  EXPECT_TRUE(torch::equal(one[0].select(1, 5).select(1, 6),
+                           map.select(1, 20).select(1, 29)));
+  EXPECT_THROW(PatchSelection(map, centres, 10, 0), c10::Error);
 }
 
 TEST(PatchSelectionTest, GradientOnlyAtPatchPixels) {
@@ -512,6 +558,55 @@ TEST(GeneratorTest, ShapesAndFiniteGradientsReachMapOnlyAtUsedPatches) {
     EXPECT_GT((touched & mask).sum().item<double>(),
               0.95 * mask.sum().item<double>())
         << s;
+  }
+}
+
+// patch_stride reaches the generator's read: with stride 3 the maps'
+// gradient lands exactly on the dilated grid around each observed position
+// (every third pixel of a 28 x 28 window), and MapDecoder_P's input size is
+// that of stride 1.
+TEST(GeneratorTest, PatchStrideReadsTheDilatedGrid) {
+  torch::manual_seed(17);
+  ModelConfig c = SmallConfig();
+  c.patch_stride = 3;
+  ContextMaps maps(
+      ContextMapsOptions{.features = c.map_features, .init_std = 0.1});
+  maps->AddScene(120, 160);
+  const TrajectoryBatch batch =
+      MakeBatch({3}, c.obs_len, c.pred_len, /*num_scenes=*/1, /*seed=*/5,
+                /*width=*/160, /*height=*/120);
+  TrajectoryGenerator g(c);
+  RandomizeOutputLayer(g);
+  TrajectoryL2Loss(g(batch, maps.get()), batch.pred_rel, batch.scale)
+      .backward();
+  const torch::Tensor centres = batch.obs_abs.reshape({-1, 2});
+  // The pixels a naive stride-3 read touches.
+  torch::Tensor grid = torch::zeros({120, 160}, torch::kBool);
+  for (int64_t n = 0; n < centres.size(0); ++n) {
+    const int64_t cx = static_cast<int64_t>(
+        std::floor(centres[n][0].item<double>() + 0.5));
+    const int64_t cy = static_cast<int64_t>(
+        std::floor(centres[n][1].item<double>() + 0.5));
+    for (int64_t r = 0; r < c.patch_size; ++r) {
+      for (int64_t q = 0; q < c.patch_size; ++q) {
+        const int64_t row = cy + (r - c.patch_size / 2) * 3;
+        const int64_t col = cx + (q - c.patch_size / 2) * 3;
+        if (row >= 0 && row < 120 && col >= 0 && col < 160)
+          grid[row][col] = true;
+      }
+    }
+  }
+  const torch::Tensor touched = maps->map(0).grad().abs().sum(0) > 0;
+  EXPECT_FALSE((touched & ~grid).any().item<bool>());
+  EXPECT_GT((touched & grid).sum().item<double>(),
+            0.95 * grid.sum().item<double>());
+  // Wider than the stride-1 window (the 10 x 10 crops cover fewer pixels
+  // than the dilated grid spans), at the same number of samples per patch.
+  const torch::Tensor crop = PatchMask(120, 160, centres, c.patch_size);
+  EXPECT_TRUE((grid & ~crop).any().item<bool>());
+  const auto plain = TrajectoryGenerator(SmallConfig())->named_parameters();
+  for (const auto& p : g->named_parameters()) {
+    EXPECT_EQ(p.value().sizes(), plain[p.key()].sizes()) << p.key();
   }
 }
 

@@ -388,7 +388,8 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
                                  ? batch.obs_abs + batch.patch_offset
                                  : batch.obs_abs;
     torch::Tensor patches = maps->Select(
-        batch.scene.repeat({o}), at.reshape({o * b, 2}), c.patch_size);
+        batch.scene.repeat({o}), at.reshape({o * b, 2}), c.patch_size,
+        /*detach=*/false, c.patch_stride);
     if (c.map_predictor_grad < 1.0 && patches.requires_grad()) {
       // Same values; the maps get map_predictor_grad x the gradient.
       const torch::Tensor held = patches.detach();
@@ -485,7 +486,7 @@ torch::Tensor TrajectoryDiscriminatorImpl::forward(
     // Read-only view: the maps enter detached, D's loss never changes them.
     const torch::Tensor patches = maps->Select(
         batch.scene.repeat({t}), traj_abs.reshape({t * b, 2}), c.patch_size,
-        /*detach=*/true);
+        /*detach=*/true, c.patch_stride);
     enc_in = torch::cat(
         {enc_in, map_decoder_(patches).view({t, b, c.map_embedding_dim})}, 2);
   }

@@ -182,7 +182,8 @@ TEST_F(DcmTrainCliTest, TrainRecipeFlagsAndValidationResults) {
   const CommandResult r = RunCommand(
       Train() + " train" + SynthFlags() + " --row sgan --epochs 1 --out " +
       out + " --traj-loss ade --w-traj 2 --w-score 0.5 --ema-decay 0.9" +
-      " --best-of 2 --val-samples 1 --map-predictor-grad 0.5 --patch-size 12");
+      " --best-of 2 --val-samples 1 --map-predictor-grad 0.5 --patch-size 12" +
+      " --patch-stride 2");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::ifstream model_json(out + "/best/model.json");
   const nlohmann::json model = nlohmann::json::parse(model_json);
@@ -192,6 +193,7 @@ TEST_F(DcmTrainCliTest, TrainRecipeFlagsAndValidationResults) {
   EXPECT_EQ(config["w_score"], 0.5);
   EXPECT_EQ(config["map_predictor_grad"], 0.5);
   EXPECT_EQ(config["patch_size"], 12);
+  EXPECT_EQ(config["patch_stride"], 2);
 
   std::ifstream results_json(out + "/results.json");
   const nlohmann::json results = nlohmann::json::parse(results_json);

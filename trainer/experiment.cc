@@ -29,16 +29,20 @@ struct LoadedScenes {
   nlohmann::json data;
 };
 
-absl::StatusOr<LoadedScenes> LoadForTraining(const SceneSelection& selection) {
+absl::StatusOr<LoadedScenes> LoadForTraining(const SceneSelection& selection,
+                                             bool disjoint_splits) {
   ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs, SelectScenes(selection));
   LoadedScenes loaded;
   loaded.data["scenes"] = nlohmann::json::array();
+  loaded.data["disjoint_splits"] = disjoint_splits;
+  PrepareOptions prepare;
+  prepare.splits.disjoint_agents = disjoint_splits;
   std::string digests;
   for (const SceneSpec& spec : specs) {
     ASSIGN_OR_RETURN(SceneData scene, LoadScene(spec, selection.data_root));
     ASSIGN_OR_RETURN(
         SceneTrainingData training,
-        PrepareScene(scene, selection.data_root, PrepareOptions{}));
+        PrepareScene(scene, selection.data_root, prepare));
     ASSIGN_OR_RETURN(
         const store::FileDigest digest,
         store::Sha256File(Resolve(selection.data_root, spec.annotations)));
@@ -50,12 +54,20 @@ absl::StatusOr<LoadedScenes> LoadForTraining(const SceneSelection& selection) {
                                      {"windows",
                                       {{"train", training.windows[0].size()},
                                        {"val", training.windows[1].size()},
-                                       {"test", training.windows[2].size()}}}});
+                                       {"test", training.windows[2].size()},
+                                       {"train_samples_removed_shared",
+                                        training.shared_removed}}}});
     spdlog::info(
-        "scene {}: {}/{}/{} train/val/test windows, step scale {:.2f} px, "
+        "scene {}: {}/{}/{} train/val/test windows{}, step scale {:.2f} px, "
         "labels {:.0f}% / {:.0f}%",
         spec.name, training.windows[0].size(), training.windows[1].size(),
-        training.windows[2].size(), training.scale,
+        training.windows[2].size(),
+        disjoint_splits
+            ? absl::StrCat(" (", training.shared_removed,
+                           " training samples removed: pedestrians also "
+                           "in val/test)")
+            : std::string(),
+        training.scale,
         100 * training.labelled_fraction[0],
         100 * training.labelled_fraction[1]);
     loaded.scenes.push_back(std::move(scene));
@@ -78,6 +90,7 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.map_init_std >= 0) c.map_init_std = o.map_init_std;
   if (o.map_predictor_grad >= 0) c.map_predictor_grad = o.map_predictor_grad;
   if (o.patch_size > 0) c.patch_size = o.patch_size;
+  if (o.patch_stride > 0) c.patch_stride = o.patch_stride;
   if (o.w_score >= 0) c.w_score = o.w_score;
   if (o.w_traj >= 0) c.w_traj = o.w_traj;
   if (o.traj_loss == "ade") {
@@ -196,7 +209,7 @@ std::string TableMarkdown(const std::vector<EvaluationResult>& single,
 absl::Status RunTrain(const TrainCommandOptions& options) {
   if (options.train.out_dir.empty())
     return absl::InvalidArgumentError("--out is required");
-  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(options.scenes));
+  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(options.scenes, options.disjoint_splits));
   ASSIGN_OR_RETURN(const RowOutcome outcome,
                    TrainAndEvaluate(loaded, options, options.train.out_dir,
                                     options.train.out_dir));
@@ -249,7 +262,7 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
   if (learned.scenes.data_root.empty()) {
     return absl::InvalidArgumentError("--data-root is required (or --quick)");
   }
-  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(learned.scenes));
+  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(learned.scenes, learned.disjoint_splits));
   std::vector<EvaluationResult> single, best, validation;
   // Per learned row: what training did (epochs run, the selected epoch).
   nlohmann::json training = nlohmann::json::object();

@@ -36,6 +36,11 @@ struct TrainCommandOptions {
   // ModelConfig::patch_size (the generator's and discriminator's map patch)
   // when > 0.
   int patch_size = 0;
+  // ModelConfig::patch_stride (dilated patch read) when > 0.
+  int patch_stride = 0;
+  // SplitOptions::disjoint_agents: no training window holds a pedestrian who
+  // is also in a validation or test window.
+  bool disjoint_splits = false;
   // ModelConfig::w_score / w_traj (w4 / w5) when >= 0.
   double w_score = -1;
   double w_traj = -1;

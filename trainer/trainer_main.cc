@@ -94,6 +94,15 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
                   "Side (pixels) of the map patch the networks read at each "
                   "position (default: the model's, 10, the paper's)")
       ->check(CLI::PositiveNumber);
+  cmd->add_flag("--disjoint-splits", o->disjoint_splits,
+               "Drop the training windows of pedestrians who also appear in "
+               "a validation or test window (no pedestrian is both learned "
+               "from and judged)");
+  cmd->add_option("--patch-stride", o->patch_stride,
+                  "Spacing (pixels) of the patch's samples: s > 1 reads the "
+                  "same patch-size x patch-size samples over a window s times "
+                  "as wide (default: the model's, 1, the paper's)")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--map-predictor-grad", o->map_predictor_grad,
                   "Share of the predictor's gradient that reaches the maps (1 "
                   "= the paper; 0 = the maps learn from the auxiliary losses "

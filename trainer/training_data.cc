@@ -34,6 +34,7 @@ absl::StatusOr<SceneTrainingData> PrepareScene(const SceneData& scene,
   SplitWindows split = SplitByTime(scene, MakeWindows(scene, options.windows),
                                    options.splits, options.windows);
   data.windows = std::move(split.windows);
+  data.shared_removed = split.shared_removed;
   if (data.windows[static_cast<int>(Split::kTrain)].empty()) {
     return absl::FailedPreconditionError(
         absl::StrCat("scene '", data.name, "' has no training windows"));

@@ -22,6 +22,8 @@ struct SceneTrainingData {
   int height = 0;
   // Windows by split (index = static_cast<int>(Split)).
   std::array<std::vector<Window>, kNumSplits> windows;
+  // SplitOptions::disjoint_agents: training samples removed (SplitWindows).
+  int64_t shared_removed = 0;
   // Pixels per normalised unit: the root-mean-square length of one step
   // (0.4 s) over the scene's training windows. The network sees
   // displacements divided by it, so scenes filmed at different scales look

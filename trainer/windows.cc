@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 
 namespace dcm::trainer {
 
@@ -80,6 +81,31 @@ SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
       }
     }
     if (!placed) ++out.crossing;
+  }
+  if (options.disjoint_agents) {
+    std::set<int64_t> judged;
+    for (Split s : {Split::kVal, Split::kTest}) {
+      for (const Window& w : out[s]) {
+        for (const AgentWindow& a : w.agents) judged.insert(a.agent);
+      }
+    }
+    std::vector<Window>& train = out.windows[static_cast<int>(Split::kTrain)];
+    std::vector<Window> kept;
+    for (Window& w : train) {
+      const size_t before = w.agents.size();
+      w.agents.erase(std::remove_if(w.agents.begin(), w.agents.end(),
+                                    [&](const AgentWindow& a) {
+                                      return judged.count(a.agent) > 0;
+                                    }),
+                     w.agents.end());
+      out.shared_removed += static_cast<int64_t>(before - w.agents.size());
+      if (w.agents.empty()) {
+        ++out.shared_dropped_windows;
+      } else {
+        kept.push_back(std::move(w));
+      }
+    }
+    train = std::move(kept);
   }
   return out;
 }

@@ -57,6 +57,15 @@ struct SplitOptions {
   double train = 0.6;
   double val = 0.1;
   // The test split is the rest.
+  // Remove from the training windows every agent who also appears in a
+  // validation or test window (a window left without agents is dropped), so
+  // that no pedestrian is both learned from and judged. The time split alone
+  // does not ensure it: a pedestrian walking across the train/val boundary
+  // has windows on both sides (on ETH/UCY ~1/3 of the validation
+  // pedestrians, docs/training.md), which rewards models that memorise
+  // training tracks at model selection. The removed agents are also gone as
+  // neighbours in those training windows; validation and test are unchanged.
+  bool disjoint_agents = false;
 };
 
 // A scene's windows assigned to the temporal splits. Split s covers the
@@ -68,6 +77,10 @@ struct SplitWindows {
   std::array<int, kNumSplits> first_index = {0, 0, 0};
   std::array<int, kNumSplits> end_index = {0, 0, 0};
   int crossing = 0;
+  // SplitOptions::disjoint_agents: agent windows (samples) removed from the
+  // training split, and training windows dropped because none was left.
+  int64_t shared_removed = 0;
+  int shared_dropped_windows = 0;
 
   const std::vector<Window>& operator[](Split s) const {
     return windows[static_cast<int>(s)];

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 namespace dcm::trainer {
 namespace {
 
@@ -79,6 +81,60 @@ TEST(WindowsTest, SplitIsTemporalAndNoWindowCrossesABoundary) {
   for (const Window& w : split[Split::kTrain])
     EXPECT_LE(w.start_index + 17, 59);
   for (const Window& w : split[Split::kTest]) EXPECT_GE(w.start_index, 70);
+}
+
+// disjoint_agents removes from the training windows exactly the
+// pedestrians who are also judged (validation or test), drops the windows
+// left empty, and leaves the other splits as they were.
+TEST(WindowsTest, DisjointAgentsRemovesJudgedPedestriansFromTraining) {
+  // Frames 0..2990 (300): training ends at index 180 (frame 1800),
+  // validation at 210 (frame 2100). Agent 1 stays in training (0..600);
+  // agent 2 walks into validation (1000..2090); agent 3 stays in training
+  // beside agent 2 (1200..1500); agent 4 crosses into test (1600..2400);
+  // agent 5 is in test only (2300..2990). Agents 6-9 are too short for any
+  // window and only fill the frames 610..990.
+  const SceneData scene = MakeScene({{0, 600},
+                                     {1000, 2090},
+                                     {1200, 1500},
+                                     {1600, 2400},
+                                     {2300, 2990},
+                                     {610, 700},
+                                     {710, 800},
+                                     {810, 900},
+                                     {910, 990}});
+  ASSERT_EQ(scene.frames.size(), 300u);
+  const WindowOptions options;
+  const std::vector<Window> windows = MakeWindows(scene, options);
+  const SplitWindows plain = SplitByTime(scene, windows, {}, options);
+  SplitOptions disjoint;
+  disjoint.disjoint_agents = true;
+  const SplitWindows split = SplitByTime(scene, windows, disjoint, options);
+
+  auto agents_of = [](const std::vector<Window>& ws) {
+    std::set<int64_t> ids;
+    for (const Window& w : ws)
+      for (const AgentWindow& a : w.agents) ids.insert(a.agent);
+    return ids;
+  };
+  ASSERT_EQ(agents_of(plain[Split::kTrain]), (std::set<int64_t>{1, 2, 3, 4}));
+  ASSERT_EQ(agents_of(plain[Split::kVal]), (std::set<int64_t>{2, 4}));
+  ASSERT_EQ(agents_of(plain[Split::kTest]), (std::set<int64_t>{4, 5}));
+  // Agents 2 and 4 are judged, so they go; 1 and 3 stay with all their
+  // windows: starts 0..430 (44) and 1200..1330 (14).
+  EXPECT_EQ(agents_of(split[Split::kTrain]), (std::set<int64_t>{1, 3}));
+  EXPECT_EQ(CountSamples(split[Split::kTrain]), 44 + 14);
+  // Agent 2's training windows start 1000..1620 (63), agent 4's 1600..1620
+  // (3); the windows of 2 (and 4) without agent 3 are dropped.
+  EXPECT_EQ(split.shared_removed, 63 + 3);
+  EXPECT_EQ(CountSamples(plain[Split::kTrain]), 44 + 14 + 63 + 3);
+  EXPECT_EQ(split[Split::kTrain].size(), plain[Split::kTrain].size() -
+                                             split.shared_dropped_windows);
+  EXPECT_EQ(split.shared_dropped_windows, 63 - 14);
+  EXPECT_EQ(split[Split::kVal].size(), plain[Split::kVal].size());
+  EXPECT_EQ(CountSamples(split[Split::kVal]), CountSamples(plain[Split::kVal]));
+  EXPECT_EQ(CountSamples(split[Split::kTest]),
+            CountSamples(plain[Split::kTest]));
+  EXPECT_EQ(plain.shared_removed, 0);
 }
 
 }  // namespace
