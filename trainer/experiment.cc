@@ -29,8 +29,11 @@ struct LoadedScenes {
   nlohmann::json data;
 };
 
-absl::StatusOr<LoadedScenes> LoadForTraining(const SceneSelection& selection,
-                                             bool disjoint_splits) {
+// The scenes of `options.scenes`, split as `options.disjoint_splits` says.
+absl::StatusOr<LoadedScenes> LoadForTraining(
+    const TrainCommandOptions& options) {
+  const SceneSelection& selection = options.scenes;
+  const bool disjoint_splits = options.disjoint_splits;
   ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs, SelectScenes(selection));
   LoadedScenes loaded;
   loaded.data["scenes"] = nlohmann::json::array();
@@ -209,7 +212,7 @@ std::string TableMarkdown(const std::vector<EvaluationResult>& single,
 absl::Status RunTrain(const TrainCommandOptions& options) {
   if (options.train.out_dir.empty())
     return absl::InvalidArgumentError("--out is required");
-  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(options.scenes, options.disjoint_splits));
+  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(options));
   ASSIGN_OR_RETURN(const RowOutcome outcome,
                    TrainAndEvaluate(loaded, options, options.train.out_dir,
                                     options.train.out_dir));
@@ -262,7 +265,7 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
   if (learned.scenes.data_root.empty()) {
     return absl::InvalidArgumentError("--data-root is required (or --quick)");
   }
-  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(learned.scenes, learned.disjoint_splits));
+  ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(learned));
   std::vector<EvaluationResult> single, best, validation;
   // Per learned row: what training did (epochs run, the selected epoch).
   nlohmann::json training = nlohmann::json::object();

@@ -90,7 +90,6 @@ SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
       }
     }
     std::vector<Window>& train = out.windows[static_cast<int>(Split::kTrain)];
-    std::vector<Window> kept;
     for (Window& w : train) {
       const size_t before = w.agents.size();
       w.agents.erase(std::remove_if(w.agents.begin(), w.agents.end(),
@@ -99,13 +98,12 @@ SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
                                     }),
                      w.agents.end());
       out.shared_removed += static_cast<int64_t>(before - w.agents.size());
-      if (w.agents.empty()) {
-        ++out.shared_dropped_windows;
-      } else {
-        kept.push_back(std::move(w));
-      }
     }
-    train = std::move(kept);
+    const size_t windows = train.size();
+    train.erase(std::remove_if(train.begin(), train.end(),
+                               [](const Window& w) { return w.agents.empty(); }),
+                train.end());
+    out.shared_dropped_windows = static_cast<int>(windows - train.size());
   }
   return out;
 }
