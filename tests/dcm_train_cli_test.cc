@@ -100,6 +100,30 @@ TEST_F(DcmTrainCliTest, SummaryJsonCountsTheSyntheticScene) {
                         s["split_windows"]["test"].get<int>() +
                         s["crossing_windows"].get<int>();
   EXPECT_EQ(split_sum, s["windows"].get<int>());
+
+  // --disjoint-splits summarises the splits training would then use: no
+  // validation or test pedestrian keeps a training window, and training
+  // loses samples exactly when some had one.
+  const CommandResult dj = RunCommand(Train() + " data summary" + SynthFlags() +
+                                      " --disjoint-splits --json -");
+  ASSERT_EQ(dj.exit_code, 0) << dj.err;
+  const nlohmann::json dj_json = nlohmann::json::parse(dj.out);
+  const nlohmann::json& d = dj_json["scenes"][0];
+  EXPECT_EQ(d["val_pedestrians_in_train"], 0);
+  EXPECT_EQ(d["test_pedestrians_in_train"], 0);
+  const int shared = s["val_pedestrians_in_train"].get<int>() +
+                     s["test_pedestrians_in_train"].get<int>();
+  const int removed = s["split_samples"]["train"].get<int>() -
+                      d["split_samples"]["train"].get<int>();
+  EXPECT_GE(removed, 0);
+  EXPECT_EQ(removed > 0, shared > 0) << "shared " << shared;
+  EXPECT_EQ(d["split_samples"]["val"], s["split_samples"]["val"]);
+  EXPECT_EQ(d["split_samples"]["test"], s["split_samples"]["test"]);
+  // The shared pedestrians leave training (one may be in both val and test).
+  const int train_before = s["split_pedestrians"]["train"].get<int>();
+  const int train_after = d["split_pedestrians"]["train"].get<int>();
+  EXPECT_GE(train_after, train_before - shared);
+  EXPECT_EQ(train_after < train_before, shared > 0);
 }
 
 TEST_F(DcmTrainCliTest, EvalWritesTheTableAndJsonForEveryModel) {

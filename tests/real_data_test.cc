@@ -68,6 +68,36 @@ TEST_F(RealDataTest, CountsMatchTheDataReadme) {
   }
 }
 
+// The leak docs/training.md reports: validation and test pedestrians who also
+// have training windows, and what --disjoint-splits removes (the trainer's
+// loader logs the same removed samples: 48 / 0 / 69 / 760 / 1,115).
+TEST_F(RealDataTest, DisjointSplitsRemoveThePedestriansSharedWithTraining) {
+  struct Shared {
+    const char* scene;
+    int64_t val_in_train, test_in_train, removed_samples;
+  };
+  constexpr Shared kShared[] = {{"eth", 1, 0, 48},
+                                {"hotel", 0, 0, 0},
+                                {"zara1", 5, 0, 69},
+                                {"zara2", 5, 4, 760},
+                                {"students3", 14, 2, 1115}};
+  SplitOptions disjoint;
+  disjoint.disjoint_agents = true;
+  for (const Shared& want : kShared) {
+    SCOPED_TRACE(want.scene);
+    const SceneSummary plain = Summarize(scenes_.at(want.scene), {}, {});
+    const SceneSummary split = Summarize(scenes_.at(want.scene), {}, disjoint);
+    EXPECT_EQ(plain.split_agents.val_in_train, want.val_in_train);
+    EXPECT_EQ(plain.split_agents.test_in_train, want.test_in_train);
+    EXPECT_EQ(plain.split_samples[0] - split.split_samples[0],
+              want.removed_samples);
+    EXPECT_EQ(split.split_agents.val_in_train, 0);
+    EXPECT_EQ(split.split_agents.test_in_train, 0);
+    EXPECT_EQ(split.split_samples[1], plain.split_samples[1]);
+    EXPECT_EQ(split.split_samples[2], plain.split_samples[2]);
+  }
+}
+
 // Fraction of a scene's pixel positions that fall on walkable.png == 1.
 double WalkableFraction(const SceneData& scene, const std::string& mask_path) {
   const cv::Mat mask = cv::imread(mask_path, cv::IMREAD_GRAYSCALE);

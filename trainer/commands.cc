@@ -58,7 +58,9 @@ absl::Status RunDataSummary(const DataSummaryOptions& options) {
                  AnnotationFormatName(spec.format));
     ASSIGN_OR_RETURN(const SceneData scene,
                      LoadScene(spec, options.scenes.data_root));
-    summaries.push_back(Summarize(scene, WindowOptions{}, SplitOptions{}));
+    SplitOptions split;
+    split.disjoint_agents = options.disjoint_splits;
+    summaries.push_back(Summarize(scene, WindowOptions{}, split));
   }
   const std::string json = SummaryToJson(summaries).dump(2) + "\n";
   if (options.json_path == "-") {

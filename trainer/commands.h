@@ -33,6 +33,8 @@ struct DataSummaryOptions {
   SceneSelection scenes;
   // Also write the summary as JSON here ("-" = stdout instead of the table).
   std::string json_path;
+  // Summarise the splits training would use with --disjoint-splits.
+  bool disjoint_splits = false;
 };
 absl::Status RunDataSummary(const DataSummaryOptions& options);
 

@@ -36,23 +36,29 @@ SceneSummary Summarize(const SceneData& scene,
     s.split_samples[i] = CountSamples(split.windows[i]);
   }
   s.crossing_windows = split.crossing;
+  s.split_agents = CountSplitAgents(split);
   return s;
 }
 
 std::string FormatSummaryTable(const std::vector<SceneSummary>& summaries) {
   std::string out = absl::StrFormat(
-      "%-10s %6s %7s %5s %8s %8s %18s %18s %8s %7s\n", "scene", "peds",
-      "frames", "gaps", "windows", "samples", "train/val/test win",
-      "train/val/test smp", "crossing", "inside");
+      "%-10s %6s %7s %5s %8s %8s %18s %18s %8s %7s %18s %17s\n", "scene",
+      "peds", "frames", "gaps", "windows", "samples", "train/val/test win",
+      "train/val/test smp", "crossing", "inside", "train/val/test ped",
+      "val/test in train");
   for (const SceneSummary& s : summaries) {
     out += absl::StrFormat(
-        "%-10s %6d %7d %5d %8d %8d %18s %18s %8d %6.1f%%\n", s.name,
+        "%-10s %6d %7d %5d %8d %8d %18s %18s %8d %6.1f%% %18s %17s\n", s.name,
         s.pedestrians, s.annotated_frames, s.frame_gaps, s.windows, s.samples,
         absl::StrFormat("%d/%d/%d", s.split_windows[0], s.split_windows[1],
                         s.split_windows[2]),
         absl::StrFormat("%d/%d/%d", s.split_samples[0], s.split_samples[1],
                         s.split_samples[2]),
-        s.crossing_windows, 100.0 * s.inside_image);
+        s.crossing_windows, 100.0 * s.inside_image,
+        absl::StrFormat("%d/%d/%d", s.split_agents.agents[0],
+                        s.split_agents.agents[1], s.split_agents.agents[2]),
+        absl::StrFormat("%d/%d", s.split_agents.val_in_train,
+                        s.split_agents.test_in_train));
   }
   return out;
 }
@@ -74,6 +80,12 @@ nlohmann::json SummaryToJson(const std::vector<SceneSummary>& summaries) {
       j["split_samples"][name] = s.split_samples[i];
     }
     j["crossing_windows"] = s.crossing_windows;
+    for (int i = 0; i < kNumSplits; ++i) {
+      j["split_pedestrians"][SplitName(static_cast<Split>(i))] =
+          s.split_agents.agents[i];
+    }
+    j["val_pedestrians_in_train"] = s.split_agents.val_in_train;
+    j["test_pedestrians_in_train"] = s.split_agents.test_in_train;
     j["inside_image_fraction"] = s.inside_image;
     scenes.push_back(j);
   }

@@ -26,6 +26,9 @@ struct SceneSummary {
   std::array<int64_t, kNumSplits> split_samples = {0, 0, 0};
   // Windows that cross a split boundary and are used nowhere.
   int64_t crossing_windows = 0;
+  // Distinct pedestrians per split, and validation / test pedestrians who
+  // also have training windows (CountSplitAgents).
+  SplitAgents split_agents;
   // Fraction of pixel positions inside the image.
   double inside_image = 0.0;
 };

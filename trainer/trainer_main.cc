@@ -165,6 +165,9 @@ int main(int argc, char** argv) {
                    "Write JSON to FILE ('-' prints JSON instead of the table)")
       ->expected(0, 1)
       ->default_str("-");
+  summary_cmd->add_flag("--disjoint-splits", summary.disjoint_splits,
+                        "Summarise the splits of train --disjoint-splits "
+                        "(judged pedestrians removed from training)");
 
   dcm::trainer::DataSynthOptions synth;
   CLI::App* synth_cmd =

@@ -114,4 +114,27 @@ int64_t CountSamples(const std::vector<Window>& windows) {
   return n;
 }
 
+SplitAgents CountSplitAgents(const SplitWindows& split) {
+  std::array<std::set<int64_t>, kNumSplits> ids;
+  for (int s = 0; s < kNumSplits; ++s) {
+    for (const Window& w : split.windows[s]) {
+      for (const AgentWindow& a : w.agents) ids[s].insert(a.agent);
+    }
+  }
+  auto in_train = [&](Split s) {
+    int64_t n = 0;
+    for (int64_t id : ids[static_cast<int>(s)]) {
+      n += ids[static_cast<int>(Split::kTrain)].count(id);
+    }
+    return n;
+  };
+  SplitAgents out;
+  for (int s = 0; s < kNumSplits; ++s) {
+    out.agents[s] = static_cast<int64_t>(ids[s].size());
+  }
+  out.val_in_train = in_train(Split::kVal);
+  out.test_in_train = in_train(Split::kTest);
+  return out;
+}
+
 }  // namespace dcm::trainer

@@ -96,6 +96,16 @@ SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
 // Total number of agent windows ("samples").
 int64_t CountSamples(const std::vector<Window>& windows);
 
+// Distinct agents with at least one window in each split, and how many of
+// the validation and test agents also have a training window (the leak that
+// SplitOptions::disjoint_agents removes; 0 after it).
+struct SplitAgents {
+  std::array<int64_t, kNumSplits> agents = {0, 0, 0};
+  int64_t val_in_train = 0;
+  int64_t test_in_train = 0;
+};
+SplitAgents CountSplitAgents(const SplitWindows& split);
+
 }  // namespace dcm::trainer
 
 #endif  // DCM_TRAINER_WINDOWS_H_

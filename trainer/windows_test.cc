@@ -83,25 +83,30 @@ TEST(WindowsTest, SplitIsTemporalAndNoWindowCrossesABoundary) {
   for (const Window& w : split[Split::kTest]) EXPECT_GE(w.start_index, 70);
 }
 
+// A scene of pedestrians walking across the split boundaries. Frames
+// 0..2990 (300): training ends at index 180 (frame 1800),
+// validation at 210 (frame 2100). Agent 1 stays in training (0..600);
+// agent 2 walks into validation (1000..2090); agent 3 stays in training
+// beside agent 2 (1200..1500); agent 4 crosses into test (1600..2400);
+// agent 5 is in test only (2300..2990). Agents 6-9 are too short for any
+// window and only fill the frames 610..990.
+SceneData BoundaryWalkersScene() {
+  return MakeScene({{0, 600},
+                    {1000, 2090},
+                    {1200, 1500},
+                    {1600, 2400},
+                    {2300, 2990},
+                    {610, 700},
+                    {710, 800},
+                    {810, 900},
+                    {910, 990}});
+}
+
 // disjoint_agents removes from the training windows exactly the
 // pedestrians who are also judged (validation or test), drops the windows
 // left empty, and leaves the other splits as they were.
 TEST(WindowsTest, DisjointAgentsRemovesJudgedPedestriansFromTraining) {
-  // Frames 0..2990 (300): training ends at index 180 (frame 1800),
-  // validation at 210 (frame 2100). Agent 1 stays in training (0..600);
-  // agent 2 walks into validation (1000..2090); agent 3 stays in training
-  // beside agent 2 (1200..1500); agent 4 crosses into test (1600..2400);
-  // agent 5 is in test only (2300..2990). Agents 6-9 are too short for any
-  // window and only fill the frames 610..990.
-  const SceneData scene = MakeScene({{0, 600},
-                                     {1000, 2090},
-                                     {1200, 1500},
-                                     {1600, 2400},
-                                     {2300, 2990},
-                                     {610, 700},
-                                     {710, 800},
-                                     {810, 900},
-                                     {910, 990}});
+  const SceneData scene = BoundaryWalkersScene();
   ASSERT_EQ(scene.frames.size(), 300u);
   const WindowOptions options;
   const std::vector<Window> windows = MakeWindows(scene, options);
@@ -135,6 +140,25 @@ TEST(WindowsTest, DisjointAgentsRemovesJudgedPedestriansFromTraining) {
   EXPECT_EQ(CountSamples(split[Split::kTest]),
             CountSamples(plain[Split::kTest]));
   EXPECT_EQ(plain.shared_removed, 0);
+}
+
+TEST(WindowsTest, CountsPedestriansSharedBetweenSplits) {
+  const SceneData scene = BoundaryWalkersScene();
+  const WindowOptions options;
+  const std::vector<Window> windows = MakeWindows(scene, options);
+  // Training {1, 2, 3, 4}, validation {2, 4}, test {4, 5}.
+  const SplitAgents plain =
+      CountSplitAgents(SplitByTime(scene, windows, {}, options));
+  EXPECT_EQ(plain.agents, (std::array<int64_t, kNumSplits>{4, 2, 2}));
+  EXPECT_EQ(plain.val_in_train, 2);
+  EXPECT_EQ(plain.test_in_train, 1);
+  SplitOptions disjoint;
+  disjoint.disjoint_agents = true;
+  const SplitAgents split =
+      CountSplitAgents(SplitByTime(scene, windows, disjoint, options));
+  EXPECT_EQ(split.agents, (std::array<int64_t, kNumSplits>{2, 2, 2}));
+  EXPECT_EQ(split.val_in_train, 0);
+  EXPECT_EQ(split.test_in_train, 0);
 }
 
 }  // namespace
