@@ -3,6 +3,15 @@
 #   serve  open-loop load, hot reload and memory of dcm-server (gRPC)
 #   distributed  epoch time of data-parallel training, 1 vs 2 ranks
 #   predict  where serving::PredictWindows spends its time (no gRPC)
+# dcm-server as a child process: for serve_bench and the end-to-end tests of
+# the binaries (no LibTorch, no gRPC).
+add_library(dcm_server_process server_process.cc)
+add_library(dcm::server_process ALIAS dcm_server_process)
+target_include_directories(dcm_server_process PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dcm_server_process PUBLIC dcm::common absl::status absl::statusor
+  absl::time absl::strings)
+dcm_target_warnings(dcm_server_process)
+
 add_library(dcm_bench
   distributed_bench.cc
   model_bench.cc
@@ -15,7 +24,7 @@ add_library(dcm_bench
 add_library(dcm::bench ALIAS dcm_bench)
 target_include_directories(dcm_bench PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dcm_bench PUBLIC dcm::trainer dcm::predictor dcm::serving dcm::client
-  dcm::proto gRPC::grpc++ nlohmann_json::nlohmann_json absl::str_format)
+  dcm::proto dcm::server_process gRPC::grpc++ nlohmann_json::nlohmann_json absl::str_format)
 dcm_target_warnings(dcm_bench)
 
 add_executable(dcm-bench bench_main.cc)

@@ -1,12 +1,5 @@
 #include "bench/serve_bench.h"
 
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <fcntl.h>
-
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -17,10 +10,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
-#include <sstream>
 #include <thread>
 
-#include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -29,13 +20,12 @@
 #include "absl/strings/str_split.h"
 #include "bench/load_generator.h"
 #include "bench/publish_random.h"
+#include "bench/server_process.h"
 #include "client/client.h"
 #include "common/file.h"
 #include "common/status.h"
 #include "predictor/model_config.h"
 #include "trainer/publish.h"
-
-extern char** environ;
 
 namespace dcm::bench {
 namespace {
@@ -45,129 +35,18 @@ using Clock = std::chrono::steady_clock;
 
 double Ms(uint64_t ns) { return static_cast<double>(ns) / 1e6; }
 
-// ---------------------------------------------------------------------------
-// A dcm-server child process.
-
-class ServerProcess {
- public:
-  // Starts `bin` on `store` (127.0.0.1, ports picked by the server) and
-  // waits until it has bound (its first store scan is done then).
-  static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(
-      const std::string& bin, const std::string& store,
-      const std::vector<std::string>& extra, const std::string& log_prefix,
-      double timeout_s) {
-    std::unique_ptr<ServerProcess> p(new ServerProcess());
-    p->log_prefix_ = log_prefix;
-    const std::string port_file = log_prefix + ".port";
-    std::vector<std::string> args = {bin,
-                                     "--store",
-                                     store,
-                                     "--address",
-                                     "127.0.0.1:0",
-                                     "--port-file",
-                                     port_file,
-                                     "--metrics-address",
-                                     "127.0.0.1:0",
-                                     "--drain-grace",
-                                     "0",
-                                     "--log-level",
-                                     "warn"};
-    args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, (log_prefix + ".out").c_str(),
-                                     O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&actions, 2, (log_prefix + ".err").c_str(),
-                                     O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const auto started = Clock::now();
-    const int rc = posix_spawn(&p->pid_, bin.c_str(), &actions, nullptr,
-                               argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    if (rc != 0) {
-      p->pid_ = -1;
-      return absl::NotFoundError(
-          absl::StrCat("cannot start ", bin, ": ", std::strerror(rc)));
-    }
-    for (;;) {
-      int status = 0;
-      if (waitpid(p->pid_, &status, WNOHANG) == p->pid_) {
-        p->pid_ = -1;
-        auto err = ReadFileToString(log_prefix + ".err");
-        return absl::InternalError(absl::StrCat(
-            "dcm-server exited during start: ", err.ok() ? *err : "(no log)"));
-      }
-      auto out = ReadFileToString(log_prefix + ".out");
-      auto port = ReadFileToString(port_file);
-      if (out.ok() && port.ok()) {
-        const size_t at = out->find("metrics on ");
-        if (at != std::string::npos) {
-          const size_t end = out->find("/metrics", at);
-          p->metrics_address_ = out->substr(at + 11, end - at - 11);
-          int port_number = 0;
-          if (absl::SimpleAtoi(absl::StripAsciiWhitespace(*port), &port_number)) {
-            p->address_ = absl::StrCat("127.0.0.1:", port_number);
-            break;
-          }
-        }
-      }
-      if (std::chrono::duration<double>(Clock::now() - started).count() >
-          timeout_s) {
-        return absl::DeadlineExceededError("dcm-server did not start in time");
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    p->startup_s_ = std::chrono::duration<double>(Clock::now() - started).count();
-    return p;
-  }
-
-  ~ServerProcess() { Stop(); }
-
-  // SIGTERM, then SIGKILL after 20 s.
-  void Stop() {
-    if (pid_ <= 0) return;
-    kill(pid_, SIGTERM);
-    for (int i = 0; i < 2000; ++i) {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        return;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-
-  // VmRSS of the process, bytes (0 if unknown).
-  int64_t RssBytes() const {
-    std::ifstream status(absl::StrCat("/proc/", pid_, "/status"));
-    std::string line;
-    while (std::getline(status, line)) {
-      if (line.rfind("VmRSS:", 0) == 0) {
-        int64_t kb = 0;
-        std::istringstream(line.substr(6)) >> kb;
-        return kb * 1024;
-      }
-    }
-    return 0;
-  }
-
-  const std::string& address() const { return address_; }
-  const std::string& metrics_address() const { return metrics_address_; }
-  double startup_s() const { return startup_s_; }
-
- private:
-  ServerProcess() = default;
-  pid_t pid_ = -1;
-  std::string log_prefix_;
-  std::string address_;
-  std::string metrics_address_;
-  double startup_s_ = 0;
-};
+// dcm-server on `store` (logs at warn level), waited for until it serves.
+absl::StatusOr<std::unique_ptr<ServerProcess>> StartServer(
+    const std::string& bin, const std::string& store,
+    std::vector<std::string> extra, const std::string& log_prefix,
+    double timeout_s) {
+  extra.insert(extra.begin(), {"--log-level", "warn"});
+  return ServerProcess::Start({.binary = bin,
+                               .store = store,
+                               .log_prefix = log_prefix,
+                               .flags = std::move(extra)},
+                              absl::Seconds(timeout_s));
+}
 
 absl::StatusOr<std::unique_ptr<client::Client>> ClientFor(
     const std::string& address) {
@@ -620,7 +499,7 @@ absl::StatusOr<nlohmann::json> MeasureMemory(const ServeBenchOptions& o,
                                              const std::vector<std::string>& extra,
                                              const std::string& log_prefix) {
   ASSIGN_OR_RETURN(auto server,
-                   ServerProcess::Start(bin, store, extra, log_prefix, 900));
+                   StartServer(bin, store, extra, log_prefix, 900));
   ASSIGN_OR_RETURN(auto c, ClientFor(server->address()));
   ASSIGN_OR_RETURN(v1::GetStatusResponse status, c->GetStatus());
   int serving = 0;
@@ -638,7 +517,7 @@ absl::StatusOr<nlohmann::json> MeasureMemory(const ServeBenchOptions& o,
                         {"scenes_serving", serving},
                         {"rss_bytes", rss},
                         {"status_resident_bytes", status.resident_bytes()},
-                        {"startup_s", server->startup_s()}};
+                        {"startup_s", server->startup_seconds()}};
 }
 
 std::vector<std::string> SplitArgs(const std::string& s) {
@@ -717,8 +596,8 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
       std::vector<std::string> extra = SplitArgs(o.server_args);
       if (mode == "off") extra.push_back("--no-batching");
       ASSIGN_OR_RETURN(auto server,
-                       ServerProcess::Start(bin, store, extra,
-                                            work + "/server-" + mode, 300));
+                       StartServer(bin, store, extra, work + "/server-" + mode,
+                                   300));
       {
         ASSIGN_OR_RETURN(auto c, ClientFor(server->address()));
         RETURN_IF_ERROR(WaitSceneServing(*c, o.scene, 60));

@@ -32,7 +32,7 @@ endforeach()
 dcm_add_test(NAME server_e2e_test
   SOURCES server/server_e2e_test.cc server/server_fixture.cc
   DEPS dcm::server dcm::serving dcm::trainer dcm::store dcm::opencv
-       nlohmann_json::nlohmann_json)
+       dcm::server_process nlohmann_json::nlohmann_json)
 add_dependencies(server_e2e_test dcm-server)
 
 # dcm-test-publish: publishes an untrained model into a store in the
@@ -43,7 +43,7 @@ target_link_libraries(dcm-test-publish PRIVATE dcm::bench CLI11::CLI11)
 # The `dcm` CLI against a real dcm-server on 127.0.0.1.
 dcm_add_test(NAME dcm_cli_test
   SOURCES dcm_cli_test.cc
-  DEPS dcm::opencv nlohmann_json::nlohmann_json)
+  DEPS dcm::opencv dcm::server_process nlohmann_json::nlohmann_json)
 add_dependencies(dcm_cli_test dcm dcm-server dcm-test-publish)
 
 # A client not written in C++: Python grpcio (Debian's /usr/bin/python3, not

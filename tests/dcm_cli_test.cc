@@ -15,12 +15,13 @@
 #include <vector>
 
 #include "tests/testing/command.h"
-#include "tests/testing/server_process.h"
+#include "bench/server_process.h"
 
 namespace dcm::testing {
 namespace {
 
 namespace fs = std::filesystem;
+using dcm::bench::ServerProcess;
 
 constexpr int kObsLen = 10;   // the default ModelConfig
 constexpr int kPredLen = 8;
@@ -38,11 +39,13 @@ class DcmCliTest : public ::testing::Test {
         RunCommand(BinaryPath("dcm-test-publish") + " --store " + store_ +
                    " --model-dir " + model_ + " --scene synth:96x128:12");
     ASSERT_EQ(published.exit_code, 0) << published.err;
-    std::string error;
-    server_ = ServerProcess::Start(store_, dir_,
-                                   {"--admin-token", kToken, "--log-level", "warn"},
-                                   &error);
-    ASSERT_NE(server_, nullptr) << error;
+    auto server = ServerProcess::Start(
+        {.binary = BinaryPath("dcm-server"),
+         .store = store_,
+         .log_prefix = dir_ + "/server",
+         .flags = {"--admin-token", kToken, "--log-level", "warn"}});
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = *std::move(server);
   }
 
   void TearDown() override {

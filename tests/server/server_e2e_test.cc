@@ -4,7 +4,6 @@
 // shutdown test runs the dcm-server binary and sends it SIGTERM.
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
-#include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -26,6 +25,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "bench/server_process.h"
 #include "common/file.h"
 #include "common/shard.h"
 #include "dcm/v1/dcm.grpc.pb.h"
@@ -42,10 +42,13 @@ namespace dcm::server {
 namespace {
 
 namespace fs = std::filesystem;
+using dcm::bench::ServerProcess;
 using dcm::v1::PredictRequest;
 using dcm::v1::PredictResponse;
 using grpc::health::v1::HealthCheckRequest;
 using grpc::health::v1::HealthCheckResponse;
+
+std::string ServerBinary() { return dcm::testing::BinaryPath("dcm-server"); }
 
 class TempDir {
  public:
@@ -109,87 +112,6 @@ std::string PngBytes(int height, int width) {
   cv::imencode(".png", image, png);
   return std::string(png.begin(), png.end());
 }
-
-// A dcm-server child process (stdout and stderr to `log_file`), killed by
-// the destructor if the test did not stop it.
-class ServerProcess {
- public:
-  ServerProcess(const std::string& dir, const std::string& name,
-                const std::string& store, std::vector<std::string> flags)
-      : port_file_(dir + "/" + name + ".port"),
-        log_file_(dir + "/" + name + ".log") {
-    const std::string binary = dcm::testing::BinaryPath("dcm-server");
-    std::vector<std::string> args = {binary,        "--store",
-                                     store,         "--address",
-                                     "127.0.0.1:0", "--metrics-address",
-                                     "127.0.0.1:0", "--port-file",
-                                     port_file_};
-    args.insert(args.end(), flags.begin(), flags.end());
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      const int fd =
-          ::open(log_file_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      ::dup2(fd, 1);
-      ::dup2(fd, 2);
-      std::vector<char*> argv;
-      for (std::string& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      ::execv(binary.c_str(), argv.data());
-      ::_exit(127);
-    }
-  }
-  ~ServerProcess() {
-    if (pid_ > 0) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
-    }
-  }
-  ServerProcess(const ServerProcess&) = delete;
-  ServerProcess& operator=(const ServerProcess&) = delete;
-
-  // Waits (at most 60 s) for the port file; returns the port, 0 on failure.
-  int WaitForPort() {
-    const absl::Time until = absl::Now() + absl::Seconds(60);
-    while (!fs::exists(port_file_) && absl::Now() < until && Running())
-      absl::SleepFor(absl::Milliseconds(20));
-    if (!fs::exists(port_file_)) return 0;
-    return std::stoi(*ReadFileToString(port_file_));
-  }
-  // Waits at most `timeout` for the process to exit; returns its wait
-  // status, nullopt if it is still running.
-  std::optional<int> WaitForExit(absl::Duration timeout) {
-    const absl::Time until = absl::Now() + timeout;
-    while (true) {
-      int status = 0;
-      const pid_t r = ::waitpid(pid_, &status, WNOHANG);
-      if (r == pid_) {
-        pid_ = -1;
-        return status;
-      }
-      if (absl::Now() >= until) return std::nullopt;
-      absl::SleepFor(absl::Milliseconds(10));
-    }
-  }
-  bool Running() {
-    if (pid_ <= 0) return false;
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-      pid_ = -1;
-      return false;
-    }
-    return true;
-  }
-  pid_t pid() const { return pid_; }
-  std::string Log() const {
-    auto log = ReadFileToString(log_file_);
-    return log.ok() ? *log : std::string();
-  }
-
- private:
-  const std::string port_file_;
-  const std::string log_file_;
-  pid_t pid_ = -1;
-};
 
 // Publishes a copy of map `index` of the tiny model in `model_dir` as scene
 // `name` (64x64, like beta) for weights `weights_version`.
@@ -1183,14 +1105,19 @@ TEST_F(ServerE2ETest, ShardedServersEachServeExactlyTheirScenes) {
     replicas[InShard(scene, 0, 2) ? 0 : 1].expected.insert(scene);
   std::vector<std::unique_ptr<ServerProcess>> processes;
   for (const Replica& r : replicas) {  // all start at once
-    processes.push_back(std::make_unique<ServerProcess>(
-        tmp_.path(), r.name, store_, r.flags));
+    auto p = ServerProcess::Spawn({.binary = ServerBinary(),
+                                   .store = store_,
+                                   .log_prefix = tmp_.path() + "/" + r.name,
+                                   .flags = r.flags});
+    ASSERT_TRUE(p.ok()) << p.status();
+    processes.push_back(*std::move(p));
   }
 
   std::map<std::string, int> served_by_shards;
   for (size_t i = 0; i < replicas.size(); ++i) {
-    const int port = processes[i]->WaitForPort();
-    ASSERT_GT(port, 0) << processes[i]->Log();
+    ASSERT_TRUE(processes[i]->WaitUntilServing(absl::Seconds(60)).ok())
+        << processes[i]->Log();
+    const int port = processes[i]->port();
     auto channel = grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
                                        grpc::InsecureChannelCredentials());
     auto predict = dcm::v1::PredictionService::NewStub(channel);
@@ -1249,11 +1176,15 @@ TEST_F(ServerE2ETest, ShardedServersEachServeExactlyTheirScenes) {
 // exits 0 as soon as nothing is in flight: well before --shutdown-timeout,
 // although a client keeps its Watch stream open all the time.
 TEST_F(ServerE2ETest, SigtermFlipsHealthToNotServingAndExitsWithoutWaitingForWatches) {
-  ServerProcess process(tmp_.path(), "server", store_,
-                        {"--drain-grace", "1.5", "--shutdown-timeout", "30",
-                         "--log-level", "debug"});
-  const int port = process.WaitForPort();
-  ASSERT_GT(port, 0) << process.Log();
+  auto started = ServerProcess::Start(
+      {.binary = ServerBinary(),
+       .store = store_,
+       .log_prefix = tmp_.path() + "/server",
+       .drain_grace_s = 1.5,
+       .flags = {"--shutdown-timeout", "30", "--log-level", "debug"}});
+  ASSERT_TRUE(started.ok()) << started.status();
+  ServerProcess& process = **started;
+  const int port = process.port();
   auto channel = grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
                                      grpc::InsecureChannelCredentials());
   auto health = grpc::health::v1::Health::NewStub(channel);
@@ -1338,7 +1269,7 @@ TEST_F(ServerE2ETest, SigtermFlipsHealthToNotServingAndExitsWithoutWaitingForWat
 // --help names every flag, and the defaults bind to loopback only.
 TEST_F(ServerE2ETest, HelpDocumentsEveryFlagAndDefaultsBindLoopback) {
   const auto help = dcm::testing::RunCommand(
-      dcm::testing::BinaryPath("dcm-server") + " --help");
+      ServerBinary() + " --help");
   ASSERT_EQ(help.exit_code, 0) << help.err;
   for (const char* flag :
        {"--store", "--address", "--port-file", "--metrics-port-file",
@@ -1361,8 +1292,7 @@ TEST_F(ServerE2ETest, HelpDocumentsEveryFlagAndDefaultsBindLoopback) {
   EXPECT_FALSE(absl::StrContains(help.out, "0.0.0.0:")) << help.out;
   // A bad flag value is one line naming it and exit code 2.
   const auto bad = dcm::testing::RunCommand(
-      dcm::testing::BinaryPath("dcm-server") +
-      " --store /nonexistent-store --shard 2/2");
+      ServerBinary() + " --store /nonexistent-store --shard 2/2");
   EXPECT_NE(bad.exit_code, 0);
   EXPECT_TRUE(absl::StrContains(bad.err, "--shard")) << bad.err;
 }
