@@ -17,6 +17,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "bench/histogram.h"
 #include "common/file.h"
 #include "common/status.h"
 
@@ -38,13 +39,6 @@ double LoadAverage() {
   double load = 0;
   in >> load;
   return load;
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 // Runs `command` with its output appended to `log`; OK iff it exits 0.

@@ -73,4 +73,18 @@ uint64_t LatencyHistogram::Quantile(double q) const {
   return max_;
 }
 
+double Median(std::vector<double> sample) {
+  if (sample.empty()) return 0;
+  std::sort(sample.begin(), sample.end());
+  const size_t n = sample.size();
+  return n % 2 == 1 ? sample[n / 2] : 0.5 * (sample[n / 2 - 1] + sample[n / 2]);
+}
+
+double Quantile(std::vector<double> sample, double q) {
+  if (sample.empty()) return 0;
+  std::sort(sample.begin(), sample.end());
+  const size_t n = sample.size();
+  return sample[std::min(n - 1, static_cast<size_t>(q * static_cast<double>(n)))];
+}
+
 }  // namespace dcm::bench

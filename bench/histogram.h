@@ -43,6 +43,14 @@ class LatencyHistogram {
   long double sum_ = 0;
 };
 
+// Exact statistics of a small sample (per-step or per-epoch times), for
+// which a histogram is not needed; 0 for an empty sample.
+// The median (the mean of the two middle values for an even count).
+double Median(std::vector<double> sample);
+// The nearest-rank quantile: the value at index min(n - 1, floor(q * n)) of
+// the sorted sample, q in [0, 1].
+double Quantile(std::vector<double> sample, double q);
+
 }  // namespace dcm::bench
 
 #endif  // DCM_BENCH_HISTOGRAM_H_

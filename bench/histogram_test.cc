@@ -65,5 +65,17 @@ TEST(LatencyHistogramTest, EmptyIsZero) {
   EXPECT_EQ(h.mean(), 0.0);
 }
 
+TEST(SampleStatisticsTest, MedianAndNearestRankQuantile) {
+  EXPECT_EQ(Median({3, 1, 2}), 2.0);
+  EXPECT_EQ(Median({4, 1, 3, 2}), 2.5);  // the two middle values' mean
+  EXPECT_EQ(Median({}), 0.0);
+  const std::vector<double> ten = {10, 9, 8, 7, 6, 5, 4, 3, 2, 1};
+  EXPECT_EQ(Quantile(ten, 0.0), 1.0);
+  EXPECT_EQ(Quantile(ten, 0.1), 2.0);  // index floor(0.1 * 10) = 1
+  EXPECT_EQ(Quantile(ten, 0.9), 10.0);
+  EXPECT_EQ(Quantile(ten, 1.0), 10.0);  // clamped to the last
+  EXPECT_EQ(Quantile({}, 0.5), 0.0);
+}
+
 }  // namespace
 }  // namespace dcm::bench

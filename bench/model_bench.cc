@@ -10,6 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "bench/histogram.h"
 #include "common/file.h"
 #include "common/status.h"
 #include "predictor/deep_context_model.h"
@@ -30,17 +31,6 @@ const std::vector<predictor::MapSize> kScenes = {
 // 3,756 windows).
 constexpr int kAgentsPerWindow = 6;
 constexpr int kBatchWindows = 32;
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
-double Quantile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return v.empty()
-             ? 0
-             : v[std::min(v.size() - 1, static_cast<size_t>(q * v.size()))];
-}
 
 // Random-walk windows: `windows` windows of `agents` agents, 18 steps of
 // ~15 px, inside scene `window % scenes`.

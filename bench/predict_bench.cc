@@ -26,6 +26,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "bench/histogram.h"
 #include "common/status.h"
 #include "predictor/deep_context_model.h"
 #include "predictor/model_config.h"
@@ -93,17 +94,6 @@ void FillCase(Case& c, const std::shared_ptr<const serving::Servable>& sv,
     }
   }
   for (const auto& in : c.inputs) c.ptrs.push_back(&in);
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
-double Quantile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return v.empty()
-             ? 0
-             : v[std::min(v.size() - 1, static_cast<size_t>(q * v.size()))];
 }
 
 std::string ShapesString(const std::vector<std::vector<int64_t>>& shapes) {
