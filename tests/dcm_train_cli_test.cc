@@ -252,13 +252,15 @@ TEST_F(DcmTrainCliTest, TrainRecipeFlagsAndValidationResults) {
 }
 
 // `eval --checkpoint` evaluates a trained run's best model exactly as the
-// train command did (its first evaluation, the test split, same seed), and `--zero-maps` evaluates it
-// with the maps' content removed.
+// train command did (its first evaluation, the test split, same seed:
+// `--seed` is the run's), and `--zero-maps` evaluates it with the maps'
+// content removed.
 TEST_F(DcmTrainCliTest, EvalCheckpointMatchesTrainAndZeroMapsChangesIt) {
   const std::string out = *dir_ + "/ours1";
   const CommandResult r = RunCommand(
       Train() + " train" + SynthFlags() + " --row ours --epochs 1 --out " +
-      out + " --resnet-width 8 --aux-patches 1 --best-of 2 --val-samples 1");
+      out +
+      " --resnet-width 8 --aux-patches 1 --best-of 2 --val-samples 1 --seed 2");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::ifstream results_json(out + "/results.json");
   const nlohmann::json trained =
@@ -274,14 +276,19 @@ TEST_F(DcmTrainCliTest, EvalCheckpointMatchesTrainAndZeroMapsChangesIt) {
     std::ifstream in(json);
     return nlohmann::json::parse(in)["models"];
   };
-  const nlohmann::json plain = eval(" --checkpoint " + out + "/best");
+  const nlohmann::json plain =
+      eval(" --checkpoint " + out + "/best --seed 2");
   ASSERT_EQ(plain.size(), 1u) << plain.dump();  // no baseline without --model
   EXPECT_EQ(plain[0]["model"], "ours1");
   EXPECT_EQ(plain[0]["scenes"]["synth"]["pixels"]["ade"],
             trained["scenes"]["synth"]["pixels"]["ade"]);
+  // Other noise draws, other (close) errors.
+  const nlohmann::json seed1 = eval(" --checkpoint " + out + "/best");
+  EXPECT_NE(seed1[0]["scenes"]["synth"]["pixels"]["ade"],
+            plain[0]["scenes"]["synth"]["pixels"]["ade"]);
 
   const nlohmann::json zeroed =
-      eval(" --model cv --checkpoint " + out + "/best --zero-maps");
+      eval(" --model cv --checkpoint " + out + "/best --zero-maps --seed 2");
   ASSERT_EQ(zeroed.size(), 2u) << zeroed.dump();
   EXPECT_EQ(zeroed[1]["model"], "ours1-zero-maps");
   EXPECT_NE(zeroed[1]["scenes"]["synth"]["pixels"]["ade"],

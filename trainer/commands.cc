@@ -156,7 +156,7 @@ absl::Status RunEval(const EvalOptions& options) {
     if (options.zero_maps) name += "-zero-maps";
     ASSIGN_OR_RETURN(auto model,
                      LoadLearnedPredictor(dir, name, /*threads=*/1,
-                                          /*seed=*/1, options.zero_maps));
+                                          options.seed, options.zero_maps));
     models.push_back(std::move(model));
   }
   if (models.empty())

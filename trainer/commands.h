@@ -80,6 +80,9 @@ struct EvalOptions {
   std::vector<std::string> checkpoints;
   // Evaluate the checkpoints with their maps set to zero (an ablation).
   bool zero_maps = false;
+  // Seed of the checkpoints' noise draws; `train` evaluates with its own
+  // --seed, so the same seed reproduces a run's results.json exactly.
+  uint64_t seed = 1;
   // "train", "val" or "test".
   std::string split = "test";
   // Write the results as JSON here; empty = don't.

@@ -263,6 +263,11 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   eval_cmd->add_flag("--zero-maps", eval.zero_maps,
                      "Evaluate the checkpoints with their maps set to zero");
+  eval_cmd
+      ->add_option("--seed", eval.seed,
+                   "Seed of the checkpoints' noise draws (a run's own test "
+                   "numbers come from its training --seed)")
+      ->capture_default_str();
   eval_cmd->add_option("--json", eval.json_path,
                        "Write the results as JSON to FILE");
   eval_cmd->add_option("--markdown", eval.markdown_path,
