@@ -33,6 +33,7 @@ namespace {
   X(map_init_std, double)          \
   X(patch_size, int)               \
   X(patch_stride, int)             \
+  X(decoder_map_read, bool)        \
   X(patch_jitter_px, double)       \
   X(map_predictor_grad, double)    \
   X(map_embedding_dim, int)        \

@@ -84,6 +84,12 @@ struct ModelConfig {
   // pixels, i.e. a wider view at the same cost (docs/model.md). Not in the
   // paper.
   int patch_stride = 1;
+  // The generator's decoder also reads the map: at every predicted step its
+  // input is concat(Linear(step), MapDecoder_P(patch at the position reached
+  // so far)), i.e. the map along the path it is predicting, not only where
+  // the agent has been (the paper reads observed positions only, Eq. 2).
+  // Only with use_maps. Not in the paper (docs/model.md).
+  bool decoder_map_read = false;
   // Training only: the generator reads each observed step's patch at the
   // position plus N(0, patch_jitter_px^2) pixels per axis (the trainer draws
   // it; inference reads the exact positions). Not in the paper: without it

@@ -11,6 +11,7 @@ TEST(ModelConfigTest, DefaultsArePaperAndSganP) {
   EXPECT_EQ(c.pred_len, 8);
   EXPECT_EQ(c.patch_size, 10);
   EXPECT_EQ(c.patch_stride, 1);
+  EXPECT_FALSE(c.decoder_map_read);
   EXPECT_DOUBLE_EQ(c.w_image, 0.05);
   EXPECT_DOUBLE_EQ(c.w_labels, 0.05);
   EXPECT_DOUBLE_EQ(c.w_sparsity, 0.5);
@@ -35,6 +36,7 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   c.patch_jitter_px = 7.5;
   c.map_predictor_grad = 0.25;
   c.patch_stride = 3;
+  c.decoder_map_read = true;
   const nlohmann::json j = ModelConfigToJson(c);
   EXPECT_EQ(j.at("noise_mix"), "per_agent");
   auto back = ModelConfigFromJson(j);
@@ -46,6 +48,7 @@ TEST(ModelConfigTest, JsonRoundTrip) {
   EXPECT_DOUBLE_EQ(back->patch_jitter_px, 7.5);
   EXPECT_DOUBLE_EQ(back->map_predictor_grad, 0.25);
   EXPECT_EQ(back->patch_stride, 3);
+  EXPECT_TRUE(back->decoder_map_read);
 }
 
 TEST(ModelConfigTest, MissingFieldsKeepDefaults) {
@@ -55,6 +58,7 @@ TEST(ModelConfigTest, MissingFieldsKeepDefaults) {
   EXPECT_EQ(c->obs_len, 10);
   EXPECT_DOUBLE_EQ(c->patch_jitter_px, 0.0);
   EXPECT_EQ(c->patch_stride, 1);  // written before the field: the paper's
+  EXPECT_FALSE(c->decoder_map_read);
   // Written before the residual decoder existed: SGAN's decoder.
   EXPECT_TRUE(ModelConfig{}.residual_decoder);
   EXPECT_FALSE(c->residual_decoder);

@@ -610,6 +610,56 @@ TEST(GeneratorTest, PatchStrideReadsTheDilatedGrid) {
   }
 }
 
+// decoder_map_read: the decoder reads the map where its prediction has got
+// to, so the maps' gradient reaches the patches along the predicted path
+// (and nowhere else), the decoder's input grows by E_m, and inference (no
+// autograd, the copy paths) predicts the same as training mode.
+TEST(GeneratorTest, DecoderMapReadReadsTheMapAlongThePrediction) {
+  torch::manual_seed(18);
+  ModelConfig c = SmallConfig();
+  c.decoder_map_read = true;
+  ContextMaps maps(
+      ContextMapsOptions{.features = c.map_features, .init_std = 0.1});
+  maps->AddScene(120, 160);
+  const TrajectoryBatch batch =
+      MakeBatch({3}, c.obs_len, c.pred_len, /*num_scenes=*/1, /*seed=*/6,
+                /*width=*/160, /*height=*/120);
+  TrajectoryGenerator g(c);
+  RandomizeOutputLayer(g);
+  const torch::Tensor z = SampleNoise(c, batch);
+  const torch::Tensor pred = g(batch, maps.get(), z);
+  TrajectoryL2Loss(pred, batch.pred_rel, batch.scale).backward();
+  // The decoder's read positions: the last observed one, then each
+  // predicted position but the last.
+  const torch::Tensor last = batch.obs_abs.select(0, c.obs_len - 1);
+  const torch::Tensor reached =
+      last.unsqueeze(0) + pred.detach().cumsum(0).slice(0, 0, c.pred_len - 1);
+  const torch::Tensor observed = batch.obs_abs.reshape({-1, 2});
+  const torch::Tensor along =
+      torch::cat({observed, reached.reshape({-1, 2})});
+  const torch::Tensor touched = maps->map(0).grad().abs().sum(0) > 0;
+  const torch::Tensor read = PatchMask(120, 160, along, c.patch_size);
+  EXPECT_FALSE((touched & ~read).any().item<bool>());
+  EXPECT_GT((touched & read).sum().item<double>(),
+            0.95 * read.sum().item<double>());
+  // Beyond the observed patches: the prediction's own.
+  const torch::Tensor obs_only = PatchMask(120, 160, observed, c.patch_size);
+  EXPECT_GT((touched & ~obs_only).sum().item<int64_t>(), 50);
+
+  const auto plain = TrajectoryGenerator(SmallConfig())->named_parameters();
+  for (const auto& p : g->named_parameters()) {
+    const std::string& key = p.key();
+    if (key == "decoder.weight_ih") {
+      EXPECT_EQ(p.value().size(1), plain[key].size(1) + c.map_embedding_dim);
+    } else {
+      EXPECT_EQ(p.value().sizes(), plain[key].sizes()) << key;
+    }
+  }
+  torch::InferenceMode inference;
+  EXPECT_TRUE(torch::allclose(g(batch, maps.get(), z), pred.detach(), 1e-5,
+                              1e-4));
+}
+
 // map_predictor_grad scales only the gradient that L_traj sends into the
 // maps: the predictions and the networks' gradients stay the same, the maps'
 // gradient is 0 at 0 and exactly half at 0.5.

@@ -356,9 +356,10 @@ TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
               /*last_linear=*/false));
   dec_embedding_ =
       register_module("dec_embedding", nn::Linear(2, c.embedding_dim));
+  const int64_t dec_in =
+      c.embedding_dim + (c.use_maps && c.decoder_map_read ? c.map_embedding_dim : 0);
   decoder_ = register_module(
-      "decoder",
-      nn::LSTMCell(nn::LSTMCellOptions(c.embedding_dim, c.decoder_hidden)));
+      "decoder", nn::LSTMCell(nn::LSTMCellOptions(dec_in, c.decoder_hidden)));
   hidden2pos_ = register_module("hidden2pos", nn::Linear(c.decoder_hidden, 2));
   KaimingInitLinears(*this);
   if (map_decoder_) map_decoder_->ZeroPixelwiseBiases();
@@ -368,6 +369,22 @@ TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
     hidden2pos_->weight.zero_();
     hidden2pos_->bias.zero_();
   }
+}
+
+torch::Tensor TrajectoryGeneratorImpl::EmbedMap(const ContextMapsImpl& maps,
+                                                const torch::Tensor& scene,
+                                                const torch::Tensor& centres) {
+  const ModelConfig& c = config_;
+  torch::Tensor patches = maps.Select(scene, centres, c.patch_size,
+                                      /*detach=*/false, c.patch_stride);
+  if (c.map_predictor_grad < 1.0 && patches.requires_grad()) {
+    // Same values; the maps get map_predictor_grad x the gradient.
+    const torch::Tensor held = patches.detach();
+    patches = c.map_predictor_grad == 0.0
+                  ? held
+                  : held + c.map_predictor_grad * (patches - held);
+  }
+  return map_decoder_(patches);
 }
 
 torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
@@ -387,18 +404,9 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
     const torch::Tensor at = batch.patch_offset.defined()
                                  ? batch.obs_abs + batch.patch_offset
                                  : batch.obs_abs;
-    torch::Tensor patches = maps->Select(
-        batch.scene.repeat({o}), at.reshape({o * b, 2}), c.patch_size,
-        /*detach=*/false, c.patch_stride);
-    if (c.map_predictor_grad < 1.0 && patches.requires_grad()) {
-      // Same values; the maps get map_predictor_grad x the gradient.
-      const torch::Tensor held = patches.detach();
-      patches = c.map_predictor_grad == 0.0
-                    ? held
-                    : held + c.map_predictor_grad * (patches - held);
-    }
-    const torch::Tensor e_m =
-        map_decoder_(patches).view({o, b, c.map_embedding_dim});
+    const torch::Tensor e_m = EmbedMap(*maps, batch.scene.repeat({o}),
+                                       at.reshape({o * b, 2}))
+                                  .view({o, b, c.map_embedding_dim});
     enc_in = torch::cat({enc_in, e_m}, 2);
   }
   // Final hidden state [1, B, H] -> [B, H] with select (never squeeze: B may be
@@ -428,14 +436,28 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
   }
   torch::Tensor cell = torch::zeros_like(h);
   torch::Tensor step = rel.select(0, o - 1);  // [B, 2] normalised
-  torch::Tensor input = dec_embedding_(step);
+  // decoder_map_read: the decoder reads the map where the prediction has
+  // got to (pixels; the last observed position before the first step).
+  // PatchSelection rounds the position, so no gradient flows into it.
+  const bool read_map = c.use_maps && c.decoder_map_read;
+  const torch::Tensor pixel_scale = batch.scale.to(torch::kFloat).unsqueeze(1);
+  torch::Tensor position = batch.obs_abs.select(0, o - 1);  // [B, 2] pixels
+  auto decoder_input = [&](const torch::Tensor& s) {
+    if (!read_map) return dec_embedding_(s);
+    return torch::cat(
+        {dec_embedding_(s), EmbedMap(*maps, batch.scene, position.detach())},
+        1);
+  };
+  torch::Tensor input = decoder_input(step);
   std::vector<torch::Tensor> out;
   out.reserve(c.pred_len);
   for (int k = 0; k < c.pred_len; ++k) {
     std::tie(h, cell) = decoder_->forward(input, std::make_tuple(h, cell));
     step = c.residual_decoder ? step + hidden2pos_(h) : hidden2pos_(h);
     out.push_back(step);
-    input = dec_embedding_(step);
+    if (k + 1 == c.pred_len) break;
+    if (read_map) position = position + step * pixel_scale;
+    input = decoder_input(step);
   }
   return torch::stack(out) * scale;  // [P, B, 2] pixels
 }

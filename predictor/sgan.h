@@ -118,7 +118,8 @@ TORCH_MODULE(PoolHiddenNet);
 // (use_pooling); context MLP [H_enc (+P), mlp, H_dec - noise] with ReLUs;
 // h0 = [ctx, z], c0 = 0; autoregressive decoder (LSTM cell + Linear(H_dec,
 // 2)) fed with its own outputs, starting from the last observed
-// displacement. Outputs are multiplied by scale (pixels).
+// displacement (with decoder_map_read also with MapDecoder_P of the patch at
+// the position predicted so far). Outputs are multiplied by scale (pixels).
 class TrajectoryGeneratorImpl : public torch::nn::Module {
  public:
   explicit TrajectoryGeneratorImpl(const ModelConfig& config);
@@ -134,6 +135,11 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
   const ModelConfig& config() const { return config_; }
 
  private:
+  // MapDecoder_P(PatchSelection(M_scene[n], centres[n])) -> [N, E_m], with
+  // map_predictor_grad applied to the maps' gradient.
+  torch::Tensor EmbedMap(const ContextMapsImpl& maps, const torch::Tensor& scene,
+                         const torch::Tensor& centres);
+
   ModelConfig config_;
   torch::nn::Linear enc_embedding_{nullptr};
   MapDecoderP map_decoder_{nullptr};

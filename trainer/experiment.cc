@@ -94,6 +94,7 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.map_predictor_grad >= 0) c.map_predictor_grad = o.map_predictor_grad;
   if (o.patch_size > 0) c.patch_size = o.patch_size;
   if (o.patch_stride > 0) c.patch_stride = o.patch_stride;
+  if (o.decoder_map_read) c.decoder_map_read = true;
   if (o.w_score >= 0) c.w_score = o.w_score;
   if (o.w_traj >= 0) c.w_traj = o.w_traj;
   if (o.traj_loss == "ade") {

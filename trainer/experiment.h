@@ -38,6 +38,9 @@ struct TrainCommandOptions {
   int patch_size = 0;
   // ModelConfig::patch_stride (dilated patch read) when > 0.
   int patch_stride = 0;
+  // Sets ModelConfig::decoder_map_read (the decoder reads the map along its
+  // prediction; rows without maps are unaffected).
+  bool decoder_map_read = false;
   // SplitOptions::disjoint_agents: no training window holds a pedestrian who
   // is also in a validation or test window.
   bool disjoint_splits = false;

@@ -103,6 +103,9 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
                   "same patch-size x patch-size samples over a window s times "
                   "as wide (default: the model's, 1, the paper's)")
       ->check(CLI::PositiveNumber);
+  cmd->add_flag("--decoder-map-read", o->decoder_map_read,
+                "The decoder also reads the map at each predicted position, "
+                "not only the encoder at the observed ones (not in the paper)");
   cmd->add_option("--map-predictor-grad", o->map_predictor_grad,
                   "Share of the predictor's gradient that reaches the maps (1 "
                   "= the paper; 0 = the maps learn from the auxiliary losses "
