@@ -84,7 +84,8 @@ double Quantile(std::vector<double> sample, double q) {
   if (sample.empty()) return 0;
   std::sort(sample.begin(), sample.end());
   const size_t n = sample.size();
-  return sample[std::min(n - 1, static_cast<size_t>(q * static_cast<double>(n)))];
+  return sample[std::min(n - 1,
+                         static_cast<size_t>(q * static_cast<double>(n)))];
 }
 
 }  // namespace dcm::bench

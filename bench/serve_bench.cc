@@ -595,9 +595,8 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
       RETURN_IF_ERROR(trainer::PublishModel(model_dir, store, {}).status());
       std::vector<std::string> extra = SplitArgs(o.server_args);
       if (mode == "off") extra.push_back("--no-batching");
-      ASSIGN_OR_RETURN(auto server,
-                       StartServer(bin, store, extra, work + "/server-" + mode,
-                                   300));
+      ASSIGN_OR_RETURN(auto server, StartServer(bin, store, extra,
+                                                work + "/server-" + mode, 300));
       {
         ASSIGN_OR_RETURN(auto c, ClientFor(server->address()));
         RETURN_IF_ERROR(WaitSceneServing(*c, o.scene, 60));

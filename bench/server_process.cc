@@ -72,8 +72,7 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Spawn(
 
 absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
     ServerProcessOptions options, absl::Duration timeout) {
-  absl::StatusOr<std::unique_ptr<ServerProcess>> p =
-      Spawn(std::move(options));
+  absl::StatusOr<std::unique_ptr<ServerProcess>> p = Spawn(std::move(options));
   if (!p.ok()) return p;
   absl::Status serving = (*p)->WaitUntilServing(timeout);
   if (!serving.ok()) return serving;
@@ -105,9 +104,9 @@ absl::Status ServerProcess::WaitUntilServing(absl::Duration timeout) {
       return absl::OkStatus();
     }
     if (absl::Now() >= until) {
-      return absl::DeadlineExceededError(absl::StrCat(
-          "dcm-server did not start within ", absl::FormatDuration(timeout),
-          ": ", Log()));
+      return absl::DeadlineExceededError(
+          absl::StrCat("dcm-server did not start within ",
+                       absl::FormatDuration(timeout), ": ", Log()));
     }
     absl::SleepFor(absl::Milliseconds(20));
   }

@@ -635,8 +635,7 @@ TEST(GeneratorTest, DecoderMapReadReadsTheMapAlongThePrediction) {
   const torch::Tensor reached =
       last.unsqueeze(0) + pred.detach().cumsum(0).slice(0, 0, c.pred_len - 1);
   const torch::Tensor observed = batch.obs_abs.reshape({-1, 2});
-  const torch::Tensor along =
-      torch::cat({observed, reached.reshape({-1, 2})});
+  const torch::Tensor along = torch::cat({observed, reached.reshape({-1, 2})});
   const torch::Tensor touched = maps->map(0).grad().abs().sum(0) > 0;
   const torch::Tensor read = PatchMask(120, 160, along, c.patch_size);
   EXPECT_FALSE((touched & ~read).any().item<bool>());
@@ -656,8 +655,8 @@ TEST(GeneratorTest, DecoderMapReadReadsTheMapAlongThePrediction) {
     }
   }
   torch::InferenceMode inference;
-  EXPECT_TRUE(torch::allclose(g(batch, maps.get(), z), pred.detach(), 1e-5,
-                              1e-4));
+  EXPECT_TRUE(
+      torch::allclose(g(batch, maps.get(), z), pred.detach(), 1e-5, 1e-4));
 }
 
 // map_predictor_grad scales only the gradient that L_traj sends into the

@@ -356,8 +356,9 @@ TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
               /*last_linear=*/false));
   dec_embedding_ =
       register_module("dec_embedding", nn::Linear(2, c.embedding_dim));
+  const bool decoder_reads_map = c.use_maps && c.decoder_map_read;
   const int64_t dec_in =
-      c.embedding_dim + (c.use_maps && c.decoder_map_read ? c.map_embedding_dim : 0);
+      c.embedding_dim + (decoder_reads_map ? c.map_embedding_dim : 0);
   decoder_ = register_module(
       "decoder", nn::LSTMCell(nn::LSTMCellOptions(dec_in, c.decoder_hidden)));
   hidden2pos_ = register_module("hidden2pos", nn::Linear(c.decoder_hidden, 2));
@@ -404,9 +405,9 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
     const torch::Tensor at = batch.patch_offset.defined()
                                  ? batch.obs_abs + batch.patch_offset
                                  : batch.obs_abs;
-    const torch::Tensor e_m = EmbedMap(*maps, batch.scene.repeat({o}),
-                                       at.reshape({o * b, 2}))
-                                  .view({o, b, c.map_embedding_dim});
+    const torch::Tensor e_m =
+        EmbedMap(*maps, batch.scene.repeat({o}), at.reshape({o * b, 2}))
+            .view({o, b, c.map_embedding_dim});
     enc_in = torch::cat({enc_in, e_m}, 2);
   }
   // Final hidden state [1, B, H] -> [B, H] with select (never squeeze: B may be

@@ -137,7 +137,8 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
  private:
   // MapDecoder_P(PatchSelection(M_scene[n], centres[n])) -> [N, E_m], with
   // map_predictor_grad applied to the maps' gradient.
-  torch::Tensor EmbedMap(const ContextMapsImpl& maps, const torch::Tensor& scene,
+  torch::Tensor EmbedMap(const ContextMapsImpl& maps,
+                         const torch::Tensor& scene,
                          const torch::Tensor& centres);
 
   ModelConfig config_;

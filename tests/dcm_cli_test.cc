@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "tests/testing/command.h"
 #include "bench/server_process.h"
+#include "tests/testing/command.h"
 
 namespace dcm::testing {
 namespace {

@@ -123,7 +123,8 @@ TEST_F(DcmTrainCliTest, SummaryJsonCountsTheSyntheticScene) {
   const int train_before = s["split_pedestrians"]["train"].get<int>();
   const int train_after = d["split_pedestrians"]["train"].get<int>();
   EXPECT_GE(train_after, train_before - shared);
-  EXPECT_EQ(train_after < train_before, shared > 0);
+  const bool lost_pedestrians = train_after < train_before;
+  EXPECT_EQ(lost_pedestrians, shared > 0);
 }
 
 TEST_F(DcmTrainCliTest, EvalWritesTheTableAndJsonForEveryModel) {
@@ -276,8 +277,7 @@ TEST_F(DcmTrainCliTest, EvalCheckpointMatchesTrainAndZeroMapsChangesIt) {
     std::ifstream in(json);
     return nlohmann::json::parse(in)["models"];
   };
-  const nlohmann::json plain =
-      eval(" --checkpoint " + out + "/best --seed 2");
+  const nlohmann::json plain = eval(" --checkpoint " + out + "/best --seed 2");
   ASSERT_EQ(plain.size(), 1u) << plain.dump();  // no baseline without --model
   EXPECT_EQ(plain[0]["model"], "ours1");
   EXPECT_EQ(plain[0]["scenes"]["synth"]["pixels"]["ade"],

@@ -154,9 +154,9 @@ absl::Status RunEval(const EvalOptions& options) {
                            ? path.parent_path().filename().string()
                            : path.filename().string();
     if (options.zero_maps) name += "-zero-maps";
-    ASSIGN_OR_RETURN(auto model,
-                     LoadLearnedPredictor(dir, name, /*threads=*/1,
-                                          options.seed, options.zero_maps));
+    ASSIGN_OR_RETURN(
+        auto model, LoadLearnedPredictor(dir, name, /*threads=*/1, options.seed,
+                                         options.zero_maps));
     models.push_back(std::move(model));
   }
   if (models.empty())

@@ -41,11 +41,11 @@ SceneSummary Summarize(const SceneData& scene,
 }
 
 std::string FormatSummaryTable(const std::vector<SceneSummary>& summaries) {
-  std::string out = absl::StrFormat(
-      "%-10s %6s %7s %5s %8s %8s %18s %18s %8s %7s %18s %17s\n", "scene",
-      "peds", "frames", "gaps", "windows", "samples", "train/val/test win",
-      "train/val/test smp", "crossing", "inside", "train/val/test ped",
-      "val/test in train");
+  std::string out =
+      absl::StrFormat("%-10s %6s %7s %5s %8s %8s %18s %18s %8s %7s %18s %17s\n",
+                      "scene", "peds", "frames", "gaps", "windows", "samples",
+                      "train/val/test win", "train/val/test smp", "crossing",
+                      "inside", "train/val/test ped", "val/test in train");
   for (const SceneSummary& s : summaries) {
     out += absl::StrFormat(
         "%-10s %6d %7d %5d %8d %8d %18s %18s %8d %6.1f%% %18s %17s\n", s.name,

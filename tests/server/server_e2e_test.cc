@@ -1268,8 +1268,7 @@ TEST_F(ServerE2ETest, SigtermFlipsHealthToNotServingAndExitsWithoutWaitingForWat
 
 // --help names every flag, and the defaults bind to loopback only.
 TEST_F(ServerE2ETest, HelpDocumentsEveryFlagAndDefaultsBindLoopback) {
-  const auto help = dcm::testing::RunCommand(
-      ServerBinary() + " --help");
+  const auto help = dcm::testing::RunCommand(ServerBinary() + " --help");
   ASSERT_EQ(help.exit_code, 0) << help.err;
   for (const char* flag :
        {"--store", "--address", "--port-file", "--metrics-port-file",
