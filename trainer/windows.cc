@@ -99,11 +99,11 @@ SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
                      w.agents.end());
       out.shared_removed += static_cast<int64_t>(before - w.agents.size());
     }
-    const size_t windows = train.size();
+    const size_t train_before = train.size();
     train.erase(std::remove_if(train.begin(), train.end(),
                                [](const Window& w) { return w.agents.empty(); }),
                 train.end());
-    out.shared_dropped_windows = static_cast<int>(windows - train.size());
+    out.shared_dropped_windows = static_cast<int>(train_before - train.size());
   }
   return out;
 }
