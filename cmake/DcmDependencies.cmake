@@ -7,6 +7,8 @@ find_package(nlohmann_json CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Eigen3 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+# libcrypto (Debian's libssl-dev): the store's SHA-256 (store/sha256.cc).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 # LibTorch 1.13 (Debian's libtorch-dev, CPU, OpenMP). Only the model code in
 # predictor/ includes it; see README "Build cost".
 find_package(Torch REQUIRED)

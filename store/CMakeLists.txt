@@ -10,7 +10,7 @@ target_include_directories(dcm_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dcm_store
   PUBLIC dcm::common absl::status absl::statusor absl::strings absl::time
          nlohmann_json::nlohmann_json
-  PRIVATE absl::str_format)
+  PRIVATE absl::str_format OpenSSL::Crypto)
 dcm_target_warnings(dcm_store)
 
 if(DCM_BUILD_TESTS)

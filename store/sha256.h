@@ -1,5 +1,6 @@
-// SHA-256 (FIPS 180-4), written here so that the store needs no crypto
-// library. Used to checksum every file of a checkpoint version.
+// SHA-256 (FIPS 180-4) through OpenSSL's libcrypto (EVP_Digest*), which
+// picks the CPU's SHA extensions or SIMD code at run time. Used to checksum
+// every file of a checkpoint version.
 #ifndef DCM_STORE_SHA256_H_
 #define DCM_STORE_SHA256_H_
 
@@ -11,6 +12,8 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 
+struct evp_md_ctx_st;  // OpenSSL's EVP_MD_CTX, kept out of this header.
+
 namespace dcm::store {
 
 // Streaming SHA-256.
@@ -20,13 +23,19 @@ namespace dcm::store {
 //   h.Update("c");
 //   std::string hex = h.HexFinal();  // "ba7816bf..."
 //
-// Not thread-safe: one object hashes one message at a time.
+// Not thread-safe: one object hashes one message at a time (distinct objects
+// may be used from distinct threads). Aborts if libcrypto cannot set up a
+// SHA-256 context (out of memory, or a FIPS provider without SHA-256): the
+// store cannot work without it, and no input can cause it.
 class Sha256 {
  public:
   static constexpr size_t kDigestSize = 32;
   using Digest = std::array<uint8_t, kDigestSize>;
 
   Sha256();
+  ~Sha256();
+  Sha256(const Sha256&) = delete;
+  Sha256& operator=(const Sha256&) = delete;
 
   // Appends `data` to the message. Any number of calls, of any length.
   void Update(absl::string_view data);
@@ -40,12 +49,8 @@ class Sha256 {
 
  private:
   void Reset();
-  void Compress(const uint8_t* block);
 
-  std::array<uint32_t, 8> state_;
-  std::array<uint8_t, 64> buffer_;
-  size_t buffered_ = 0;       // Bytes in buffer_, always < 64.
-  uint64_t total_bytes_ = 0;  // Message length so far.
+  evp_md_ctx_st* const ctx_;  // Owned.
 };
 
 // Returns the digest as 64 lowercase hexadecimal characters.
