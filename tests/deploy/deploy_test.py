@@ -35,8 +35,33 @@ def load_all(path):
         return [d for d in yaml.safe_load_all(f) if d is not None]
 
 
+def json_patch(doc, ops):
+    """Applies RFC 6902 add / replace / remove operations to `doc` in place."""
+    for op in ops:
+        *parents, last = [p.replace("~1", "/").replace("~0", "~")
+                          for p in op["path"].lstrip("/").split("/")]
+        node = doc
+        for p in parents:
+            node = node[int(p)] if isinstance(node, list) else node[p]
+        if isinstance(node, list):
+            i = len(node) if last == "-" else int(last)
+            if op["op"] == "add":
+                node.insert(i, op["value"])
+            elif op["op"] == "replace":
+                node[i] = op["value"]
+            else:
+                del node[i]
+        elif op["op"] == "remove":
+            del node[last]
+        else:
+            if op["op"] == "replace" and last not in node:
+                raise KeyError(f'replace of missing {op["path"]}')
+            node[last] = op["value"]
+
+
 def kustomize_docs(directory):
-    """The documents a kustomization directory builds (resources, recursively)."""
+    """The documents a kustomization directory builds (resources, recursively,
+    then its JSON 6902 `patches` by kind and name)."""
     k = load_all(os.path.join(directory, "kustomization.yaml"))[0]
     docs = []
     for r in k.get("resources", []):
@@ -46,7 +71,25 @@ def kustomize_docs(directory):
         docs.append({"kind": "ConfigMap", "metadata": {"name": g["name"]},
                      "data": {os.path.basename(f): read(os.path.join(directory, f))
                               for f in g.get("files", [])}})
+    for patch in k.get("patches", []):
+        target = patch["target"]
+        matched = [d for d in docs if d["kind"] == target["kind"]
+                   and d["metadata"]["name"] == target["name"]]
+        assert matched, f"{directory}: patch target {target} matches nothing"
+        for d in matched:
+            json_patch(d, yaml.safe_load(patch["patch"]))
     return docs
+
+
+def container_env(docs, container):
+    """The environment of `container`: its envFrom ConfigMaps, then env."""
+    env = {}
+    for ref in container.get("envFrom", []):
+        for d in docs:
+            if d["kind"] == "ConfigMap" and d["metadata"]["name"] == ref["configMapRef"]["name"]:
+                env.update(d["data"])
+    env.update({e["name"]: e["value"] for e in container.get("env", [])})
+    return env
 
 
 def pod_spec(doc):
@@ -87,7 +130,7 @@ class YamlTest(unittest.TestCase):
 
 
 class KubernetesTest(unittest.TestCase):
-    LAYOUTS = ("single", "sharded")
+    LAYOUTS = ("single", "sharded", "tls")
 
     def docs(self, layout):
         return kustomize_docs(deploy("k8s", layout))
@@ -102,6 +145,8 @@ class KubernetesTest(unittest.TestCase):
             self.assertTrue(servers, layout)
             for d in servers:
                 c = pod_spec(d)["containers"][0]
+                if "DCM_FLAG_TLS_CERT" in container_env(self.docs(layout), c):
+                    continue  # test_tls_servers_probe_over_tls
                 ports = {p["name"]: p["containerPort"] for p in c["ports"]}
                 self.assertEqual(ports.get("grpc"), 50051)
                 self.assertEqual(ports.get("metrics"), 9464)
@@ -112,6 +157,40 @@ class KubernetesTest(unittest.TestCase):
                         # "" = the overall grpc.health.v1 service the server registers.
                         self.assertIn("service", g)
                         self.assertEqual(g["service"], "")
+
+    def test_tls_servers_probe_over_tls(self):
+        # Native gRPC probes speak plaintext: on a TLS port they never pass.
+        # A server with TLS must probe with the image's health check over
+        # TLS, verifying the certificate (and presenting one under mTLS).
+        tls_servers = 0
+        for layout in self.LAYOUTS:
+            docs = self.docs(layout)
+            for d in self.servers(layout):
+                c = pod_spec(d)["containers"][0]
+                env = container_env(docs, c)
+                if "DCM_FLAG_TLS_CERT" not in env:
+                    continue
+                tls_servers += 1
+                self.assertIn("DCM_FLAG_TLS_KEY", env)
+                args = env.get("DCM_HEALTH_ARGS", "").split()
+                self.assertTrue(any(a.startswith("--tls-ca=") for a in args), args)
+                self.assertTrue(any(a.startswith("--tls-server-name=") for a in args), args)
+                if env.get("DCM_FLAG_TLS_CLIENT_CA"):
+                    self.assertTrue(any(a.startswith("--tls-cert=") for a in args), args)
+                    self.assertTrue(any(a.startswith("--tls-key=") for a in args), args)
+                mounts = {m["mountPath"] for m in c.get("volumeMounts", [])}
+                for path in [env["DCM_FLAG_TLS_CERT"], env["DCM_FLAG_TLS_KEY"]] + [
+                        a.split("=", 1)[1] for a in args if a.startswith("--tls-c")]:
+                    self.assertIn(os.path.dirname(path), mounts, path)
+                for probe in ("readinessProbe", "livenessProbe", "startupProbe"):
+                    with self.subTest(layout=layout, probe=probe):
+                        p = c[probe]
+                        self.assertNotIn("grpc", p)
+                        self.assertEqual(p["exec"]["command"],
+                                         ["/usr/local/bin/dcm-entrypoint", "health"])
+                        # dcm health's own deadline is 2 s (entrypoint.sh).
+                        self.assertGreater(p.get("timeoutSeconds", 1), 2)
+        self.assertGreater(tls_servers, 0, "no layout enables TLS")
 
     def test_every_container_has_requests_limits_and_runs_as_non_root(self):
         for layout in self.LAYOUTS:
@@ -449,6 +528,77 @@ class DockerTest(unittest.TestCase):
                 server.terminate()
                 server.communicate(timeout=60)
             self.assertEqual(server.returncode, 0)
+
+    def test_tls_layout_probe_sees_a_real_tls_server(self):
+        # deploy/k8s/tls on the host: the server started with the manifest's
+        # TLS flags (Secret paths moved to a temporary directory), then the
+        # probe's exec command with the manifest's DCM_HEALTH_ARGS. A
+        # plaintext check (what a native gRPC probe does) must fail there.
+        bindir = os.path.join(BUILD, "bin")
+        openssl = shutil.which("openssl")
+        if not (os.access(os.path.join(bindir, "dcm-server"), os.X_OK)
+                and os.access(os.path.join(bindir, "dcm"), os.X_OK) and openssl):
+            self.skipTest(f"dcm-server, dcm (in {bindir}) or openssl missing")
+        import time
+        docs = kustomize_docs(deploy("k8s", "tls"))
+        server = [d for d in docs if d["kind"] == "Deployment"
+                  and d["metadata"]["name"] == "dcm-server"][0]
+        c = pod_spec(server)["containers"][0]
+        env = container_env(docs, c)
+        secret_dir = "/etc/dcm/secret"
+        with tempfile.TemporaryDirectory() as tmp:
+            name = env["DCM_HEALTH_ARGS"].split("--tls-server-name=")[1].split()[0]
+            ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+            steps = [
+                ["req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.crt", "-days", "1",
+                 "-subj", "/CN=dcm-test-ca"],
+                ["req", *ec, "-keyout", "tls.key", "-out", "tls.csr", "-subj", f"/CN={name}"],
+                ["x509", "-req", "-in", "tls.csr", "-CA", "ca.crt", "-CAkey", "ca.key",
+                 "-CAcreateserial", "-out", "tls.crt", "-days", "1", "-extfile", "san.ext"]]
+            with open(os.path.join(tmp, "san.ext"), "w") as f:
+                f.write(f"subjectAltName=DNS:{name}\n")
+            with open(os.path.join(tmp, "admin-token"), "w") as f:
+                f.write("secret-token\n")
+            for step in steps:
+                r = run([openssl, *step], cwd=tmp)
+                self.assertEqual(r.returncode, 0, r.stderr)
+            store, port_file = os.path.join(tmp, "store"), os.path.join(tmp, "port")
+            os.mkdir(store)
+            moved = {k: v.replace(secret_dir, tmp) for k, v in env.items()}
+            # Loopback, picked ports, no drain wait; --metrics-address ""
+            # below turns /metrics off (no fixed port in tests).
+            moved.update(DCM_BIN_DIR=bindir, DCM_STORE=store, DCM_FLAG_ADDRESS="127.0.0.1:0",
+                         DCM_FLAG_PORT_FILE=port_file, DCM_FLAG_METRICS_ADDRESS="",
+                         DCM_FLAG_DRAIN_GRACE="0")
+            proc = subprocess.Popen(["bash", deploy("docker", "entrypoint.sh"), "server",
+                                     "--metrics-address", ""],
+                                    env=dict(os.environ, **moved), stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            try:
+                for _ in range(600):  # bounded wait for the port file, not a timing assertion
+                    if os.path.exists(port_file) or proc.poll() is not None:
+                        break
+                    time.sleep(0.1)
+                self.assertTrue(os.path.exists(port_file),
+                                proc.stderr.read() if proc.poll() is not None else "no port file")
+                with open(port_file) as f:
+                    address = "127.0.0.1:" + f.read().strip()
+                for probe in ("startupProbe", "readinessProbe", "livenessProbe"):
+                    command = c[probe]["exec"]["command"]
+                    self.assertEqual(command[0], "/usr/local/bin/dcm-entrypoint")
+                    r = run(["bash", deploy("docker", "entrypoint.sh"), *command[1:]],
+                            env=dict(DCM_BIN_DIR=bindir, DCM_HEALTH_ADDRESS=address,
+                                     DCM_HEALTH_ARGS=moved["DCM_HEALTH_ARGS"]))
+                    self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+                    self.assertEqual(r.stdout.strip(), "SERVING")
+                plaintext = run(["bash", deploy("docker", "entrypoint.sh"), "health"],
+                                env=dict(DCM_BIN_DIR=bindir, DCM_HEALTH_ADDRESS=address,
+                                         DCM_HEALTH_ARGS=""))
+                self.assertNotEqual(plaintext.returncode, 0, plaintext.stdout)
+            finally:
+                proc.terminate()
+                proc.communicate(timeout=60)
+            self.assertEqual(proc.returncode, 0)
 
     def test_scripts_pass_shellcheck(self):
         tool = shutil.which("shellcheck")
