@@ -46,9 +46,19 @@ dcm_add_test(NAME dcm_cli_test
   DEPS dcm::opencv dcm::server_process nlohmann_json::nlohmann_json)
 add_dependencies(dcm_cli_test dcm dcm-server dcm-test-publish)
 
-# A client not written in C++: Python grpcio (Debian's /usr/bin/python3, not
-# a python3 on PATH) with stubs generated from proto/ at test time.
+# The Python client package (client/python, issue #18). The fixture builds it
+# (an sdist, then a wheel from that sdist, stubs generated from proto/) with
+# Debian's /usr/bin/python3 (not a python3 on PATH) and installs it into a
+# fresh virtual environment; python_client_test then runs with that
+# environment's python against real dcm-servers on 127.0.0.1.
+add_test(NAME python_client.install
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client/install_package.py
+          ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/python_client)
+set_tests_properties(python_client.install PROPERTIES
+  TIMEOUT 180 FIXTURES_SETUP dcm_client_package)
 add_test(NAME python_client_test
-  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py
-          --bin-dir ${CMAKE_BINARY_DIR}/bin --proto-dir ${PROJECT_SOURCE_DIR}/proto)
-set_tests_properties(python_client_test PROPERTIES TIMEOUT 120)
+  COMMAND ${CMAKE_BINARY_DIR}/python_client/venv/bin/python
+          ${CMAKE_CURRENT_SOURCE_DIR}/python_client/dcm_client_test.py
+          --bin-dir ${CMAKE_BINARY_DIR}/bin --source-dir ${PROJECT_SOURCE_DIR})
+set_tests_properties(python_client_test PROPERTIES
+  TIMEOUT 300 FIXTURES_REQUIRED dcm_client_package)
