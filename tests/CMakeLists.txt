@@ -62,3 +62,10 @@ add_test(NAME python_client_test
           --bin-dir ${CMAKE_BINARY_DIR}/bin --source-dir ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_client_test PROPERTIES
   TIMEOUT 300 FIXTURES_REQUIRED dcm_client_package)
+
+# deploy/grafana (issue #18): the dashboard's JSON, its PromQL against a live
+# server's /metrics and promtool, the compose provisioning.
+add_test(NAME deploy.GrafanaTest
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/grafana_test.py
+          ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+set_tests_properties(deploy.GrafanaTest PROPERTIES TIMEOUT 300 LABELS deploy)

@@ -1,8 +1,10 @@
 # dcm with docker compose: the server, a one-shot trainer that publishes into
-# the shared store volume, and Prometheus scraping the server's /metrics.
+# the shared store volume, Prometheus scraping the server's /metrics, and
+# Grafana with the dcm dashboard provisioned (deploy/grafana/).
 #   cd deploy/compose && docker compose up --build
 #   docker compose run --rm trainer            # train again: v2 is hot-reloaded
-# Ports on the host (loopback only): 50051 gRPC, 9464 /metrics, 9090 Prometheus.
+# Ports on the host (loopback only): 50051 gRPC, 9464 /metrics, 9090 Prometheus,
+# 3000 Grafana (dashboard "dcm-server", anonymous viewers).
 name: dcm
 
 x-image: &image
@@ -74,6 +76,26 @@ services:
     depends_on: [server]
     restart: unless-stopped
 
+  # The dashboard (deploy/grafana/dcm.json) and its Prometheus datasource,
+  # provisioned read-only; anonymous users may view, the admin edits.
+  grafana:
+    image: grafana/grafana:9.5.2
+    environment:
+      GF_AUTH_ANONYMOUS_ENABLED: "true"
+      GF_AUTH_ANONYMOUS_ORG_ROLE: Viewer
+      GF_DASHBOARDS_DEFAULT_HOME_DASHBOARD_PATH: /etc/grafana/dashboards/dcm.json
+    volumes:
+      - ../grafana/provisioning:/etc/grafana/provisioning:ro
+      - ../grafana/dcm.json:/etc/grafana/dashboards/dcm.json:ro
+      - grafana:/var/lib/grafana
+    ports:
+      - "127.0.0.1:3000:3000"
+    security_opt:
+      - no-new-privileges:true
+    cap_drop: [ALL]
+    depends_on: [prometheus]
+    restart: unless-stopped
+
 secrets:
   dcm_admin_token:
     file: ./admin-token.example   # replace; one line, the bearer token
@@ -81,3 +103,4 @@ secrets:
 volumes:
   store: {}
   prometheus: {}
+  grafana: {}
