@@ -306,15 +306,19 @@ absl::StatusOr<torch::Tensor> DeepContextModel::Predict(
     c10::InferenceMode guard;
     const torch::Tensor last =
         batch.obs_abs.select(0, batch.obs_abs.size(0) - 1);
-    std::vector<torch::Tensor> samples;
-    for (int k = 0; k < num_samples; ++k) {
-      torch::Tensor z;
-      if (config_.noise_dim > 0)
-        z = noise.defined() ? noise[k] : SampleNoise(config_, batch, generator);
-      samples.push_back(RelativeToAbsolute(
-          generator_->forward(batch, maps_or_null(), z), last));
+    torch::Tensor z = noise;
+    if (config_.noise_dim > 0 && !z.defined()) {
+      std::vector<torch::Tensor> draws;
+      draws.reserve(num_samples);
+      for (int k = 0; k < num_samples; ++k)
+        draws.push_back(SampleNoise(config_, batch, generator));
+      z = WithModeSample(config_, torch::stack(draws));
     }
-    result = torch::stack(samples);
+    // [K, P, B, 2] relative -> absolute along P.
+    result = torch::cumsum(generator_->ForwardSamples(batch, maps_or_null(),
+                                                      num_samples, z),
+                           1) +
+             last.unsqueeze(0).unsqueeze(0);
     return absl::OkStatus();
   });
   if (!s.ok()) return s;

@@ -100,7 +100,8 @@ class DeepContextModel {
 
   // Draws num_samples predictions under c10::InferenceMode (no mode change:
   // the generator has no dropout/BN). noise: undefined -> drawn from
-  // `generator` (or the global one); else [K, S or B, noise_dim].
+  // `generator` (or the global one), sample 0 at z = 0 when
+  // config.mode_first_sample; else [K, S or B, noise_dim], used as given.
   // Returns [K, P, B, 2] absolute pixels; INVALID_ARGUMENT for a bad batch.
   absl::StatusOr<torch::Tensor> Predict(
       const TrajectoryBatch& batch, int num_samples,

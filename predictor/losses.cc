@@ -58,7 +58,7 @@ torch::Tensor VarietyL2Loss(const torch::Tensor& pred_rel_k,
                             const torch::Tensor& gt_rel,
                             const torch::Tensor& scale,
                             const torch::Tensor& seq_start_end, bool in_pixels,
-                            bool per_window, bool ade) {
+                            bool per_window, bool ade, double mean_weight) {
   TORCH_CHECK(
       pred_rel_k.dim() == 4 && pred_rel_k[0].sizes() == gt_rel.sizes(),
       "VarietyL2Loss: pred_rel_k must be [K, P, B, 2] with gt_rel [P, B, 2]");
@@ -66,15 +66,21 @@ torch::Tensor VarietyL2Loss(const torch::Tensor& pred_rel_k,
   const torch::Tensor err =
       PerAgentError(pred_rel_k, gt_rel.unsqueeze(0), scale, in_pixels,
                     ade);  // [K, B]
-  if (!per_window) return std::get<0>(err.min(0)).mean();
-  const torch::Tensor n =
-      seq_start_end.select(1, 1) - seq_start_end.select(1, 0);
-  const torch::Tensor window =
-      torch::arange(seq_start_end.size(0), torch::kLong).repeat_interleave(n);
-  const torch::Tensor per_win =
-      torch::zeros({err.size(0), seq_start_end.size(0)}, err.options())
-          .index_add(1, window, err);
-  return std::get<0>(per_win.min(0)).sum() / static_cast<double>(b);
+  torch::Tensor best;
+  if (!per_window) {
+    best = std::get<0>(err.min(0)).mean();
+  } else {
+    const torch::Tensor n =
+        seq_start_end.select(1, 1) - seq_start_end.select(1, 0);
+    const torch::Tensor window = torch::arange(seq_start_end.size(0),
+                                               torch::kLong)
+                                     .repeat_interleave(n);
+    const torch::Tensor per_win =
+        torch::zeros({err.size(0), seq_start_end.size(0)}, err.options())
+            .index_add(1, window, err);
+    best = std::get<0>(per_win.min(0)).sum() / static_cast<double>(b);
+  }
+  return mean_weight > 0 ? best + mean_weight * err.mean() : best;
 }
 
 GeneratorLossTerms TotalGeneratorLoss(const ModelConfig& config,

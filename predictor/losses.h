@@ -37,13 +37,14 @@ torch::Tensor TrajectoryL2Loss(const torch::Tensor& pred_rel,
 // window the sample with the smallest summed per-agent error is kept (min per
 // WINDOW, as SGAN; per_window = false takes it per agent); the minima are
 // summed and divided by B. With K = 1 equals TrajectoryL2Loss. `ade` as
-// there.
+// there. mean_weight > 0 adds mean_weight x the mean over the K samples and
+// the B agents of the per-agent error (every sample's plain L_traj).
 torch::Tensor VarietyL2Loss(const torch::Tensor& pred_rel_k,
                             const torch::Tensor& gt_rel,
                             const torch::Tensor& scale,
                             const torch::Tensor& seq_start_end,
                             bool in_pixels = true, bool per_window = true,
-                            bool ade = false);
+                            bool ade = false, double mean_weight = 0.0);
 
 // The weighted terms of L_G and their sum (for logging: each is the
 // unweighted term; total = sum of w_i * term_i).

@@ -5,6 +5,7 @@
 #include <map>
 #include <string>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 
 namespace dcm::predictor {
@@ -49,6 +50,9 @@ namespace {
   X(traj_loss_in_pixels, bool)     \
   X(traj_loss_ade, bool)           \
   X(best_k, int)                   \
+  X(variety_per_agent, bool)       \
+  X(variety_mean_weight, double)   \
+  X(mode_first_sample, bool)       \
   X(d_real_label, double)          \
   X(d_fake_label, double)          \
   X(g_target_label, double)
@@ -144,7 +148,8 @@ absl::Status ValidateModelConfig(const ModelConfig& c) {
   };
   for (const W& w : {W{"w_image", c.w_image}, W{"w_labels", c.w_labels},
                      W{"w_sparsity", c.w_sparsity}, W{"w_score", c.w_score},
-                     W{"w_traj", c.w_traj}}) {
+                     W{"w_traj", c.w_traj},
+                     W{"variety_mean_weight", c.variety_mean_weight}}) {
     if (!(w.v >= 0.0) || !std::isfinite(w.v))
       return Bad(w.name, "must be finite and >= 0");
   }
@@ -215,6 +220,12 @@ absl::StatusOr<ModelConfig> ModelConfigFromJson(const nlohmann::json& j) {
 
 absl::StatusOr<ModelConfig> ModelConfigForRow(absl::string_view row) {
   ModelConfig c;
+  // "<row>-20v": the row trained with Social GAN's variety loss, k = 20.
+  constexpr absl::string_view kVariety = "-20v";
+  if (absl::EndsWith(row, kVariety)) {
+    row.remove_suffix(kVariety.size());
+    c.best_k = 20;
+  }
   if (row == "sgan") {
     c.use_maps = false;
     c.use_labels = false;
@@ -230,7 +241,8 @@ absl::StatusOr<ModelConfig> ModelConfigForRow(absl::string_view row) {
   } else {
     return absl::InvalidArgumentError(absl::StrCat(
         "unknown model row '", row,
-        "' (expected sgan, sgan-p, ours, ours-no-pooling, ours-no-labels)"));
+        "' (expected sgan, sgan-p, ours, ours-no-pooling, ours-no-labels, "
+        "each optionally with the variety suffix -20v)"));
   }
   return c;
 }

@@ -134,6 +134,28 @@ struct ModelConfig {
   // Best-of-k ("variety") L_traj, SGAN section 8: the trainer draws best_k
   // samples and calls VarietyL2Loss. 1 = plain L_traj.
   int best_k = 1;
+  // The variety loss keeps the best of the k samples per agent (true:
+  // minADE as Trajectron++ scores it) instead of per window (false: Social
+  // GAN's rule, one sample index for all agents of a window). With global
+  // noise (one z per window) per-agent selection still trains every z.
+  bool variety_per_agent = false;
+  // With best_k > 1: L_traj = the variety loss + this weight x the mean over
+  // the k samples of the plain per-agent L_traj. The variety loss alone
+  // trains only each agent's best sample, so the others drift as far as
+  // they like (on the real data best-of-20 fell to 6.3 px while one sample's
+  // error rose to 19.9 px); this term keeps every sample near the truth
+  // (docs/training.md). 0 = Social GAN's variety loss.
+  double variety_mean_weight = 0.0;
+  // Sample 0 of every prediction uses z = 0, the mode of the noise
+  // distribution: the model's point prediction; samples 1..K-1 are random
+  // draws as usual. In variety training (best_k > 1) sample 0 is then drawn
+  // at z = 0 too and trained with the plain L_traj, and the variety loss
+  // (with its mean term) covers samples 1..k-1: the mode learns the best
+  // single guess while the random samples spread out to cover the other
+  // futures. A caller asking for one sample gets the best guess, one asking
+  // for K gets it plus K-1 alternatives. false = every sample random
+  // (Social GAN).
+  bool mode_first_sample = false;
   // BCE targets. d_real_label < 1 is one-sided label smoothing; fake and
   // generator targets are deterministic (docs/model.md, SGAN bug G2).
   double d_real_label = 0.9;
@@ -156,8 +178,9 @@ nlohmann::json ModelConfigToJson(const ModelConfig& config);
 absl::StatusOr<ModelConfig> ModelConfigFromJson(const nlohmann::json& json);
 
 // Returns the default config with the flags of one paper row: "sgan",
-// "sgan-p", "ours", "ours-no-pooling", "ours-no-labels". INVALID_ARGUMENT for
-// another name.
+// "sgan-p", "ours", "ours-no-pooling", "ours-no-labels"; the suffix "-20v"
+// (e.g. "ours-20v") adds Social GAN's variety loss with best_k = 20, the
+// row's variety-trained twin. INVALID_ARGUMENT for another name.
 absl::StatusOr<ModelConfig> ModelConfigForRow(absl::string_view row);
 
 }  // namespace dcm::predictor

@@ -725,6 +725,102 @@ TEST(GeneratorTest, NoiseControlsOutputAndAllRowsRun) {
   EXPECT_FALSE(SampleNoise(per_agent, batch).defined());
 }
 
+// ForwardSamples (one batched pass for K samples) gives, sample by sample,
+// what K separate forward() calls give with the same noise, for every row,
+// per-agent noise and the decoder's map read; its samples differ.
+TEST(GeneratorTest, ForwardSamplesEqualsSeparateForwards) {
+  torch::manual_seed(12);
+  const TrajectoryBatch batch = MakeBatch({2, 3, 1}, 10, 8);
+  struct Case {
+    const char* row;
+    bool per_agent;
+    bool decoder_map_read;
+  };
+  for (const Case& k : {Case{"sgan", false, false},
+                        Case{"sgan-p", true, false},
+                        Case{"ours", false, false},
+                        Case{"ours", true, true}}) {
+    RowSetup setup(k.row);
+    setup.config.noise_mix =
+        k.per_agent ? NoiseMix::kPerAgent : NoiseMix::kGlobal;
+    setup.config.decoder_map_read = k.decoder_map_read;
+    const ModelConfig& c = setup.config;
+    TrajectoryGenerator g(c);
+    RandomizeOutputLayer(g);
+    std::vector<torch::Tensor> draws;
+    for (int i = 0; i < 5; ++i) draws.push_back(SampleNoise(c, batch));
+    const torch::Tensor z = torch::stack(draws);
+    const torch::Tensor all = g->ForwardSamples(batch, setup.used_maps(), 5, z);
+    ASSERT_EQ(all.sizes(), (std::vector<int64_t>{5, 8, 6, 2})) << k.row;
+    for (int i = 0; i < 5; ++i) {
+      const torch::Tensor one = g(batch, setup.used_maps(), z[i]);
+      EXPECT_TRUE(torch::allclose(all[i], one, 1e-5, 1e-4))
+          << k.row << " sample " << i << " max diff "
+          << (all[i] - one).abs().max().item<double>();
+    }
+    // Final positions of sample 0 and 1 differ for every agent.
+    const torch::Tensor final_gap =
+        (all[0].sum(0) - all[1].sum(0)).norm(2, -1);  // [B]
+    EXPECT_GT(final_gap.min().item<double>(), 1e-4) << k.row;
+  }
+}
+
+// The variety loss trains on the best of the k samples only: on a one-window
+// batch its gradient (w.r.t. every generator parameter) is the plain
+// trajectory loss's gradient of the best sample alone, and the other samples
+// get no gradient at all.
+TEST(LossesTest, VarietyGradientFlowsOnlyThroughTheBestSample) {
+  torch::manual_seed(16);
+  const TrajectoryBatch batch = MakeBatch({3}, 10, 8);
+  RowSetup setup("sgan-p");
+  const ModelConfig& c = setup.config;
+  TrajectoryGenerator g(c);
+  RandomizeOutputLayer(g, 0.5);
+  std::vector<torch::Tensor> draws;
+  for (int i = 0; i < 4; ++i) draws.push_back(SampleNoise(c, batch));
+  const torch::Tensor z = torch::stack(draws);
+
+  torch::Tensor samples = g->ForwardSamples(batch, nullptr, 4, z);
+  samples.retain_grad();
+  const torch::Tensor variety = VarietyL2Loss(samples, batch.pred_rel,
+                                              batch.scale, batch.seq_start_end);
+  // The best sample by hand: the smallest plain loss of the one window.
+  int best = -1;
+  double best_loss = 0;
+  for (int i = 0; i < 4; ++i) {
+    const double l =
+        TrajectoryL2Loss(samples[i].detach(), batch.pred_rel, batch.scale)
+            .item<double>();
+    if (best < 0 || l < best_loss) best = i, best_loss = l;
+  }
+  ASSERT_GE(best, 0);
+  EXPECT_NEAR(variety.item<double>(), best_loss, 1e-4 * best_loss);
+  g->zero_grad();
+  variety.backward();
+  for (int i = 0; i < 4; ++i) {
+    const double norm = samples.grad()[i].abs().sum().item<double>();
+    if (i == best) {
+      EXPECT_GT(norm, 0.0);
+    } else {
+      EXPECT_EQ(norm, 0.0) << "sample " << i;
+    }
+  }
+  std::vector<torch::Tensor> variety_grads;
+  for (const auto& p : g->parameters()) variety_grads.push_back(p.grad().clone());
+
+  g->zero_grad();
+  TrajectoryL2Loss(g(batch, nullptr, z[best]), batch.pred_rel, batch.scale)
+      .backward();
+  const auto params = g->parameters();
+  double total = 0;
+  for (size_t i = 0; i < params.size(); ++i) {
+    total += variety_grads[i].abs().sum().item<double>();
+    EXPECT_TRUE(torch::allclose(variety_grads[i], params[i].grad(), 1e-4, 1e-5))
+        << "parameter " << i;
+  }
+  EXPECT_GT(total, 0.0);
+}
+
 // The residual decoder (docs/model.md): an untrained generator predicts
 // constant velocity exactly, whatever the noise, maps and pooling; once
 // hidden2pos is non-zero every step is the previous one plus its output, and
@@ -952,6 +1048,14 @@ TEST(LossesTest, VarietyTakesMinimumPerWindow) {
   EXPECT_NEAR(VarietyL2Loss(j, gt, scale, sse, true, /*per_window=*/false)
                   .item<double>(),
               0.0, 1e-6);
+  // mean_weight adds the mean over samples and agents of the per-agent
+  // errors: (16 + 0 + 0 + 0 + 16 + 0) / 6 = 16 / 3, so 16/3 + 0.5 * 16/3.
+  EXPECT_NEAR(VarietyL2Loss(j, gt, scale, sse, true, true, false, 0.5)
+                  .item<double>(),
+              8.0, 1e-5);
+  EXPECT_NEAR(VarietyL2Loss(j, gt, scale, sse, true, false, false, 0.5)
+                  .item<double>(),
+              8.0 / 3, 1e-5);
 }
 
 TEST(LossesTest, TotalGeneratorLossFollowsFlags) {

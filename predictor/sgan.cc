@@ -128,6 +128,14 @@ torch::Tensor SampleNoise(const ModelConfig& config,
   return torch::rand(shape, generator, torch::kFloat) * 2.0 - 1.0;
 }
 
+torch::Tensor WithModeSample(const ModelConfig& config, torch::Tensor noise) {
+  if (!config.mode_first_sample || !noise.defined() || noise.size(0) == 0)
+    return noise;
+  noise = noise.clone();
+  noise[0].zero_();
+  return noise;
+}
+
 // ---------------------------------------------------------------------------
 MapDecoderPImpl::MapDecoderPImpl(MapDecoderPOptions options)
     : options_(std::move(options)) {
@@ -391,11 +399,23 @@ torch::Tensor TrajectoryGeneratorImpl::EmbedMap(const ContextMapsImpl& maps,
 torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
                                                ContextMapsImpl* maps,
                                                torch::Tensor noise) {
+  if (config_.noise_dim > 0 && !noise.defined())
+    noise = SampleNoise(config_, batch);
+  return ForwardSamples(batch, maps, 1,
+                        noise.defined() ? noise.unsqueeze(0) : noise)
+      .select(0, 0);
+}
+
+torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
+    const TrajectoryBatch& batch, ContextMapsImpl* maps, int64_t num_samples,
+    torch::Tensor noise) {
   const ModelConfig& c = config_;
   const int64_t o = batch.obs_rel.size(0);
   const int64_t b = batch.obs_rel.size(1);
+  const int64_t k = num_samples;
   TORCH_CHECK(o == c.obs_len, "TrajectoryGenerator: obs_rel has ", o,
               " steps, config obs_len ", c.obs_len);
+  TORCH_CHECK(k >= 1, "TrajectoryGenerator: num_samples must be >= 1");
   const torch::Tensor scale = ScaleView(batch.scale);  // [1, B, 1]
   const torch::Tensor rel = batch.obs_rel / scale;     // [O, B, 2]
   torch::Tensor enc_in = enc_embedding_(rel);          // [O, B, E]
@@ -421,46 +441,65 @@ torch::Tensor TrajectoryGeneratorImpl::forward(const TrajectoryBatch& batch,
                       batch.scale.to(torch::kFloat), batch.seq_start_end)},
         1);
   }
-  torch::Tensor h = context_mlp_->forward(ctx_in);  // [B, H_dec - z]
+  const torch::Tensor ctx = context_mlp_->forward(ctx_in);  // [B, H_dec - z]
+  // Every per-agent tensor below is [K * B, ...], sample-major.
+  const auto per_sample = [k](const torch::Tensor& t) {
+    if (k == 1) return t;
+    std::vector<int64_t> reps(static_cast<size_t>(t.dim()), 1);
+    reps[0] = k;
+    return t.repeat(reps);
+  };
+  torch::Tensor h = per_sample(ctx);
   if (c.noise_dim > 0) {
-    if (!noise.defined()) noise = SampleNoise(c, batch);
     const int64_t rows =
         c.noise_mix == NoiseMix::kGlobal ? batch.num_windows() : b;
-    TORCH_CHECK(noise.dim() == 2 && noise.size(0) == rows &&
-                    noise.size(1) == c.noise_dim,
-                "TrajectoryGenerator: noise must be [", rows, ", ", c.noise_dim,
-                "]");
+    if (!noise.defined()) {
+      std::vector<torch::Tensor> draws;
+      for (int64_t i = 0; i < k; ++i) draws.push_back(SampleNoise(c, batch));
+      noise = torch::stack(draws);
+    }
+    TORCH_CHECK(noise.dim() == 3 && noise.size(0) == k &&
+                    noise.size(1) == rows && noise.size(2) == c.noise_dim,
+                "TrajectoryGenerator: noise must be [", k, ", ", rows, ", ",
+                c.noise_dim, "]");
     torch::Tensor z = noise.to(torch::kFloat);
     if (c.noise_mix == NoiseMix::kGlobal)
-      z = z.index_select(0, WindowOfAgent(batch.seq_start_end));
-    h = torch::cat({h, z}, 1);
+      z = z.index_select(1, WindowOfAgent(batch.seq_start_end));
+    h = torch::cat({h, z.reshape({k * b, c.noise_dim})}, 1);
   }
   torch::Tensor cell = torch::zeros_like(h);
-  torch::Tensor step = rel.select(0, o - 1);  // [B, 2] normalised
+  torch::Tensor step = per_sample(rel.select(0, o - 1));  // [K B, 2] normalised
+  const torch::Tensor out_scale = per_sample(batch.scale.to(torch::kFloat)
+                                                 .unsqueeze(1));  // [K B, 1]
   // decoder_map_read: the decoder reads the map where the prediction has
   // got to (pixels; the last observed position before the first step).
   // PatchSelection rounds the position, so no gradient flows into it.
   const bool read_map = c.use_maps && c.decoder_map_read;
-  const torch::Tensor pixel_scale = batch.scale.to(torch::kFloat).unsqueeze(1);
-  torch::Tensor position = batch.obs_abs.select(0, o - 1);  // [B, 2] pixels
+  torch::Tensor position, scene;
+  if (read_map) {
+    position = per_sample(batch.obs_abs.select(0, o - 1));  // [K B, 2] pixels
+    scene = k == 1 ? batch.scene : batch.scene.repeat({k});
+  }
   auto decoder_input = [&](const torch::Tensor& s) {
     if (!read_map) return dec_embedding_(s);
     return torch::cat(
-        {dec_embedding_(s), EmbedMap(*maps, batch.scene, position.detach())},
-        1);
+        {dec_embedding_(s), EmbedMap(*maps, scene, position.detach())}, 1);
   };
   torch::Tensor input = decoder_input(step);
   std::vector<torch::Tensor> out;
   out.reserve(c.pred_len);
-  for (int k = 0; k < c.pred_len; ++k) {
+  for (int t = 0; t < c.pred_len; ++t) {
     std::tie(h, cell) = decoder_->forward(input, std::make_tuple(h, cell));
     step = c.residual_decoder ? step + hidden2pos_(h) : hidden2pos_(h);
     out.push_back(step);
-    if (k + 1 == c.pred_len) break;
-    if (read_map) position = position + step * pixel_scale;
+    if (t + 1 == c.pred_len) break;
+    if (read_map) position = position + step * out_scale;
     input = decoder_input(step);
   }
-  return torch::stack(out) * scale;  // [P, B, 2] pixels
+  // [P, K B, 2] -> [K, P, B, 2] pixels.
+  return (torch::stack(out) * out_scale.unsqueeze(0))
+      .view({c.pred_len, k, b, 2})
+      .permute({1, 0, 2, 3});
 }
 
 // ---------------------------------------------------------------------------

@@ -31,6 +31,11 @@ torch::Tensor SampleNoise(
     const ModelConfig& config, const TrajectoryBatch& batch,
     c10::optional<at::Generator> generator = c10::nullopt);
 
+// Noise of K samples [K, rows, noise_dim] with sample 0 set to zero when
+// config.mode_first_sample (the mode of both noise distributions); returned
+// unchanged otherwise or when undefined.
+torch::Tensor WithModeSample(const ModelConfig& config, torch::Tensor noise);
+
 struct MapDecoderPOptions {
   int64_t map_features = 2;
   int64_t patch_size = 10;
@@ -131,6 +136,17 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
   // generator. Returns pred_rel [P, B, 2] in pixels.
   torch::Tensor forward(const TrajectoryBatch& batch, ContextMapsImpl* maps,
                         torch::Tensor noise = {});
+
+  // K samples in one pass: the encoder, the map reads of the observed steps,
+  // pooling and the context MLP run once; the decoder runs over K x B rows
+  // (row k * B + b is sample k of agent b). noise: [K, S or B, noise_dim],
+  // undefined -> K draws of SampleNoise from the global generator. With
+  // noise_dim == 0 every sample is the same. Returns pred_rel [K, P, B, 2]
+  // pixels; sample k equals forward(batch, maps, noise[k]) up to float
+  // reassociation in the matrix products.
+  torch::Tensor ForwardSamples(const TrajectoryBatch& batch,
+                               ContextMapsImpl* maps, int64_t num_samples,
+                               torch::Tensor noise = {});
 
   const ModelConfig& config() const { return config_; }
 

@@ -275,20 +275,20 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
     batch.scale = torch::from_blob(scale.data(), {agents}, torch::kFloat).clone();
     batch.seq_start_end =
         torch::from_blob(sse.data(), {s, 2}, torch::kInt64).clone();
-    const torch::Tensor z =
-        noise.empty() ? torch::Tensor() : torch::cat(noise, 1);
+    const torch::Tensor z = noise.empty()
+                                ? torch::Tensor()
+                                : predictor::WithModeSample(
+                                      config, torch::cat(noise, 1));
     predictor::TrajectoryGenerator generator = weights.rep().model->generator();
     const torch::Tensor last = batch.obs_abs.select(0, obs - 1);
-    std::vector<torch::Tensor> samples;
-    samples.reserve(k);
-    for (int i = 0; i < k; ++i) {
-      samples.push_back(predictor::RelativeToAbsolute(
-          generator->forward(batch, config.use_maps ? maps.get() : nullptr,
-                             z.defined() ? z[i] : torch::Tensor()),
-          last));
-    }
+    // All k samples in one batched pass (the encoder runs once).
     const torch::Tensor result =
-        torch::stack(samples).to(torch::kDouble).contiguous();  // [K, P, B, 2]
+        (torch::cumsum(generator->ForwardSamples(
+                           batch, config.use_maps ? maps.get() : nullptr, k, z),
+                       1) +
+         last.unsqueeze(0).unsqueeze(0))
+            .to(torch::kDouble)
+            .contiguous();  // [K, P, B, 2]
     const double* r = result.data_ptr<double>();
     out.resize(s);
     for (int64_t w = 0; w < s; ++w) {

@@ -24,6 +24,16 @@ struct TrainCommandOptions {
   int map_features = -1;
   int resnet_base_width = -1;
   int best_k = -1;
+  // ModelConfig::variety_per_agent when 0 / 1; -1 keeps the row's.
+  int variety_per_agent = -1;
+  // ModelConfig::variety_mean_weight when >= 0.
+  double variety_mean_weight = -1;
+  // ModelConfig::mode_first_sample when 0 / 1; -1 keeps the row's.
+  int mode_first_sample = -1;
+  // ModelConfig::noise_dim when >= 0; noise_mix "global" / "per-agent"
+  // (empty keeps the row's).
+  int noise_dim = -1;
+  std::string noise_mix;
   int aux_patches_per_scene = -1;
   // 1 / 0 force ModelConfig::residual_decoder on / off; -1 keeps the row's.
   int residual_decoder = -1;

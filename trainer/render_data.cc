@@ -1,5 +1,6 @@
 #include "trainer/render_data.h"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -100,7 +101,8 @@ absl::Status RenderExamplePredictions(WindowPredictor& model,
                                       const std::vector<Window>& windows,
                                       const WindowOptions& window_options,
                                       int num_windows,
-                                      const std::string& out_path) {
+                                      const std::string& out_path,
+                                      int num_samples) {
   if (windows.empty())
     return absl::FailedPreconditionError("no windows to draw");
   constexpr double kScale = 2.0;
@@ -114,6 +116,7 @@ absl::Status RenderExamplePredictions(WindowPredictor& model,
   };
   const int n = std::min<int>(num_windows, static_cast<int>(windows.size()));
   const int obs = window_options.obs_len;
+  size_t drawn = 1;  // samples per agent the model returned
   for (int k = 0; k < n; ++k) {
     const Window& w = windows[static_cast<size_t>(k) * windows.size() / n];
     std::vector<std::vector<Point2>> observed;
@@ -121,26 +124,40 @@ absl::Status RenderExamplePredictions(WindowPredictor& model,
       observed.emplace_back(a.pixel.begin(), a.pixel.begin() + obs);
     ASSIGN_OR_RETURN(
         const auto samples,
-        model.Predict(scene, observed, window_options.pred_len, 1));
+        model.Predict(scene, observed, window_options.pred_len,
+                      std::max(1, num_samples)));
+    const bool many = samples.size() > 1;
+    drawn = samples.size();
     for (size_t i = 0; i < w.agents.size(); ++i) {
       const AgentWindow& a = w.agents[i];
       // Futures start at the last observed point so the lines join.
       std::vector<Point2> truth(a.pixel.begin() + obs - 1, a.pixel.end());
-      std::vector<Point2> predicted = {a.pixel[obs - 1]};
-      predicted.insert(predicted.end(), samples[0][i].begin(),
-                       samples[0][i].end());
       const maps::TrackStyle style{.thickness = 2, .point_radius = 2};
+      const maps::TrackStyle thin{.thickness = 1, .point_radius = 0};
+      for (const auto& sample : samples) {
+        std::vector<Point2> predicted = {a.pixel[obs - 1]};
+        predicted.insert(predicted.end(), sample[i].begin(), sample[i].end());
+        const std::vector<Point2> line = scaled(predicted);
+        RETURN_IF_ERROR(maps::DrawTracks(&canvas, {line}, {0, 220, 0},
+                                         many ? thin : style));
+        if (many) {
+          cv::circle(canvas,
+                     cv::Point(static_cast<int>(std::lround(line.back().x)),
+                               static_cast<int>(std::lround(line.back().y))),
+                     2, {0, 220, 0}, cv::FILLED, cv::LINE_AA);
+        }
+      }
       RETURN_IF_ERROR(maps::DrawTracks(&canvas, {scaled(observed[i])},
                                        {255, 80, 0}, style));
       RETURN_IF_ERROR(
           maps::DrawTracks(&canvas, {scaled(truth)}, {0, 0, 255}, style));
-      RETURN_IF_ERROR(
-          maps::DrawTracks(&canvas, {scaled(predicted)}, {0, 220, 0}, style));
     }
   }
+  const std::string what =
+      drawn > 1 ? absl::StrCat(drawn, " samples") : "predicted";
   cv::putText(canvas,
               scene.spec.name + ": " + model.name() +
-                  "  (blue observed, red truth, green predicted)",
+                  "  (blue observed, red truth, green " + what + ")",
               {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {255, 255, 255}, 1,
               cv::LINE_AA);
   return maps::WritePng(out_path, canvas);

@@ -36,15 +36,17 @@ absl::StatusOr<maps::LabelLayers> BuildSceneLabels(
 
 // Writes `out_path`: `num_windows` windows of `windows` (evenly spaced) with
 // every agent's observed past (blue), true future (red) and `model`'s
-// prediction (green; the first sample) over the reference image, like the
-// paper's Fig. 5. The image is scaled by 2 for readability.
+// predictions (green: `num_samples` samples as thin lines ending in a dot;
+// one sample as a thick line) over the reference image, like the paper's
+// Fig. 5. The image is scaled by 2 for readability.
 absl::Status RenderExamplePredictions(WindowPredictor& model,
                                       const SceneData& scene,
                                       const std::string& data_root,
                                       const std::vector<Window>& windows,
                                       const WindowOptions& window_options,
                                       int num_windows,
-                                      const std::string& out_path);
+                                      const std::string& out_path,
+                                      int num_samples = 1);
 
 }  // namespace dcm::trainer
 

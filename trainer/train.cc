@@ -153,22 +153,23 @@ uint64_t MixSeed(uint64_t a, uint64_t b) {
 
 // Per scene, the sums of the single-sample errors (pixels) over the agents
 // of one split, averaged over `samples` independent draws (the expected
-// single-sample error; more draws only lower the estimate's noise): rows ADE
-// sum (over agents and steps), FDE sum, agents. [3, scenes] float64; scenes
-// with evaluate[s] false stay 0. Each scene's noise comes from (seed,
-// scene), so which rank evaluates it does not matter.
+// single-sample error; more draws only lower the estimate's noise), and of
+// the per-agent minimum over the same draws (best-of-`samples`): rows ADE
+// sum (over agents and steps), FDE sum, agents, min ADE sum, min FDE sum.
+// [5, scenes] float64; scenes with evaluate[s] false stay 0. Each scene's
+// noise comes from (seed, scene), so which rank evaluates it does not matter.
 absl::StatusOr<torch::Tensor> ValidationSums(
     DeepContextModel& model, const std::vector<SceneTrainingData>& scenes,
     const std::vector<double>& scales, Split split, uint64_t seed,
     const std::vector<bool>& evaluate, int samples) {
   const ModelConfig& config = model.config();
   torch::Tensor sums =
-      torch::zeros({3, static_cast<int64_t>(scenes.size())}, torch::kFloat64);
+      torch::zeros({5, static_cast<int64_t>(scenes.size())}, torch::kFloat64);
   for (size_t s = 0; s < scenes.size(); ++s) {
     if (!evaluate[s]) continue;
     at::Generator generator = at::detail::createCPUGenerator(MixSeed(seed, s));
     const auto& windows = scenes[s].windows[static_cast<int>(split)];
-    double ade_sum = 0, fde_sum = 0;
+    double ade_sum = 0, fde_sum = 0, min_ade_sum = 0, min_fde_sum = 0;
     int64_t agents = 0;
     for (size_t start = 0; start < windows.size(); start += 256) {
       std::vector<WindowRef> refs;
@@ -182,27 +183,36 @@ absl::StatusOr<torch::Tensor> ValidationSums(
       if (!pred.ok()) return pred.status();
       const torch::Tensor dist =
           (*pred - batch.pred_abs.unsqueeze(0)).norm(2, -1);  // [K, P, B]
+      const torch::Tensor ade = dist.mean(1);                 // [K, B]
+      const torch::Tensor fde = dist.select(1, config.pred_len - 1);
       ade_sum += dist.sum().item<double>() / samples;
-      fde_sum += dist.select(1, config.pred_len - 1).sum().item<double>() /
-                 samples;
+      fde_sum += fde.sum().item<double>() / samples;
+      min_ade_sum += std::get<0>(ade.min(0)).sum().item<double>() *
+                     config.pred_len;
+      min_fde_sum += std::get<0>(fde.min(0)).sum().item<double>();
       agents += batch.num_agents();
     }
     sums[0][s] = ade_sum;
     sums[1][s] = fde_sum;
     sums[2][s] = static_cast<double>(agents);
+    sums[3][s] = min_ade_sum;
+    sums[4][s] = min_fde_sum;
   }
   return sums;
 }
 
-// The per-scene (ADE, FDE) of ValidationSums' output.
+// Per scene the (ADE, FDE) of ValidationSums' output: the single-sample
+// rows (best_of false) or the best-of-K rows.
 std::vector<std::pair<double, double>> ErrorsFromSums(const torch::Tensor& sums,
-                                                      int pred_len) {
+                                                      int pred_len,
+                                                      bool best_of = false) {
+  const int64_t r = best_of ? 3 : 0;
   std::vector<std::pair<double, double>> errors;
   for (int64_t s = 0; s < sums.size(1); ++s) {
     const double agents = sums[2][s].item<double>();
     errors.push_back(
-        {agents > 0 ? sums[0][s].item<double>() / (agents * pred_len) : NAN,
-         agents > 0 ? sums[1][s].item<double>() / agents : NAN});
+        {agents > 0 ? sums[r][s].item<double>() / (agents * pred_len) : NAN,
+         agents > 0 ? sums[r + 1][s].item<double>() / agents : NAN});
   }
   return errors;
 }
@@ -335,6 +345,8 @@ nlohmann::json HistoryJson(const std::vector<EpochStats>& history) {
                  {"sparsity", e.sparsity},
                  {"val_ade", e.val_ade},
                  {"val_fde", e.val_fde},
+                 {"val_min_ade", e.val_min_ade},
+                 {"val_min_fde", e.val_min_fde},
                  {"seconds", e.seconds},
                  {"windows", e.windows}});
   }
@@ -355,6 +367,8 @@ std::vector<EpochStats> HistoryFromJson(const nlohmann::json& j) {
     s.sparsity = e.value("sparsity", 0.0);
     s.val_ade = e.value("val_ade", 0.0);
     s.val_fde = e.value("val_fde", 0.0);
+    s.val_min_ade = e.value("val_min_ade", 0.0);
+    s.val_min_fde = e.value("val_min_fde", 0.0);
     s.seconds = e.value("seconds", 0.0);
     s.windows = e.value("windows", int64_t{0});
     history.push_back(s);
@@ -370,6 +384,13 @@ absl::Status WriteLossCurves(const std::string& path, const std::string& title,
                                 {"L_traj", {}},
                                 {"L_score (G)", {}},
                                 {"D loss", {}}};
+  const bool best_of = std::any_of(
+      history.begin(), history.end(),
+      [](const EpochStats& e) { return e.val_min_ade > 0; });
+  if (best_of) {
+    series.push_back({"val best-of-K ADE (px)", {}});
+    series.push_back({"val best-of-K FDE (px)", {}});
+  }
   if (maps) {
     series.push_back({"L_image", {}});
     series.push_back({"L_labels", {}});
@@ -381,10 +402,15 @@ absl::Status WriteLossCurves(const std::string& path, const std::string& title,
     series[2].values.push_back(e.g_traj);
     series[3].values.push_back(e.g_score);
     series[4].values.push_back(e.d_loss);
+    size_t next = 5;
+    if (best_of) {
+      series[next++].values.push_back(e.val_min_ade);
+      series[next++].values.push_back(e.val_min_fde);
+    }
     if (maps) {
-      series[5].values.push_back(e.image);
-      series[6].values.push_back(e.labels);
-      series[7].values.push_back(e.sparsity);
+      series[next++].values.push_back(e.image);
+      series[next++].values.push_back(e.labels);
+      series[next++].values.push_back(e.sparsity);
     }
   }
   return WriteLinePlots(path, title, series);
@@ -412,6 +438,11 @@ absl::StatusOr<TrainResult> TrainImpl(
   const auto start = Clock::now();
   const ModelConfig& config = options.model;
   RETURN_IF_ERROR(predictor::ValidateModelConfig(config));
+  // Selection by best-of-K validation (TrainOptions::select_best_of).
+  const int best_of_k =
+      options.select_best_of >= 0
+          ? options.select_best_of
+          : (config.best_k > 1 ? config.best_k : 0);
   if (options.out_dir.empty())
     return absl::InvalidArgumentError("out_dir is required");
   if (options.epochs < 1 || options.batch_size < 1) {
@@ -512,6 +543,8 @@ absl::StatusOr<TrainResult> TrainImpl(
     result.best_epoch = state.value("best_epoch", -1);
     result.best_val_ade = state.value("best_val_ade", 0.0);
     result.best_val_fde = state.value("best_val_fde", 0.0);
+    result.best_val_min_ade = state.value("best_val_min_ade", 0.0);
+    result.best_val_min_fde = state.value("best_val_min_fde", 0.0);
     first_epoch = state.value("epoch", 0) + 1;
     spdlog::info(
         "[{}] resuming after epoch {} (best val ADE {:.2f} at epoch {})",
@@ -637,24 +670,37 @@ absl::StatusOr<TrainResult> TrainImpl(
     model->train(false);
     // Validate and save the averaged weights; the raw ones go on training.
     if (average != nullptr) average->Swap();
-    ASSIGN_OR_RETURN(torch::Tensor val_sums,
-                     ValidationSums(*model, scenes, scales, Split::kVal,
-                                    options.seed, owned,
-                                    options.val_samples));
+    ASSIGN_OR_RETURN(
+        torch::Tensor val_sums,
+        ValidationSums(*model, scenes, scales, Split::kVal, options.seed, owned,
+                       std::max(options.val_samples, best_of_k)));
     if (comm != nullptr) comm->AllReduceSum({val_sums});
     const auto val = ErrorsFromSums(val_sums, config.pred_len);
     for (const auto& [ade, fde] : val) {
       stats.val_ade += ade / static_cast<double>(val.size());
       stats.val_fde += fde / static_cast<double>(val.size());
     }
+    const bool select_best_of = best_of_k > 1;
+    if (select_best_of) {
+      const auto val_min =
+          ErrorsFromSums(val_sums, config.pred_len, /*best_of=*/true);
+      for (const auto& [ade, fde] : val_min) {
+        stats.val_min_ade += ade / static_cast<double>(val_min.size());
+        stats.val_min_fde += fde / static_cast<double>(val_min.size());
+      }
+    }
     stats.seconds = SecondsSince(epoch_start);
     result.history.push_back(stats);
     const bool improved =
-        result.best_epoch < 0 || stats.val_ade < result.best_val_ade;
+        result.best_epoch < 0 ||
+        (select_best_of ? stats.val_min_ade < result.best_val_min_ade
+                        : stats.val_ade < result.best_val_ade);
     if (improved) {
       result.best_epoch = epoch;
       result.best_val_ade = stats.val_ade;
       result.best_val_fde = stats.val_fde;
+      result.best_val_min_ade = stats.val_min_ade;
+      result.best_val_min_fde = stats.val_min_fde;
       if (leader) {
         RETURN_IF_ERROR(model->Save(best_dir));
         RETURN_IF_ERROR(
@@ -665,10 +711,14 @@ absl::StatusOr<TrainResult> TrainImpl(
     spdlog::info(
         "[{}] epoch {}/{} {:.1f}s  D {:.3f}  G {:.3f} (score {:.3f} traj "
         "{:.1f} img {:.3f} lab "
-        "{:.3f} sp {:.4f})  val ADE/FDE {:.2f}/{:.2f} px{}",
+        "{:.3f} sp {:.4f})  val ADE/FDE {:.2f}/{:.2f} px{}{}",
         options.run_name, epoch, options.epochs, stats.seconds, stats.d_loss,
         stats.g_total, stats.g_score, stats.g_traj, stats.image, stats.labels,
         stats.sparsity, stats.val_ade, stats.val_fde,
+        select_best_of ? absl::StrFormat("  best-of-%d %.2f/%.2f px",
+                                         best_of_k,
+                                         stats.val_min_ade, stats.val_min_fde)
+                       : std::string(),
         improved ? "  *best*" : "");
 
     // Resumable state after every epoch.
@@ -681,6 +731,8 @@ absl::StatusOr<TrainResult> TrainImpl(
                                     {"best_epoch", result.best_epoch},
                                     {"best_val_ade", result.best_val_ade},
                                     {"best_val_fde", result.best_val_fde},
+                                    {"best_val_min_ade", result.best_val_min_ade},
+                                    {"best_val_min_fde", result.best_val_min_fde},
                                     {"history", HistoryJson(result.history)}};
       RETURN_IF_ERROR(
           WriteFileAtomically(state_dir + "/state.json", state.dump(1)));
@@ -967,16 +1019,30 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
     };
     torch::Tensor pred_rel;
     if (config.best_k > 1) {
-      std::vector<torch::Tensor> samples;
-      for (int k = 0; k < config.best_k; ++k) {
-        samples.push_back(model.generator()->forward(batch, maps, noise(k)));
+      // The best_k samples in one batched pass (encoder once).
+      torch::Tensor z;
+      if (config.noise_dim > 0 &&
+          options.g_noise.size() >= static_cast<size_t>(config.best_k)) {
+        std::vector<torch::Tensor> draws;
+        for (int k = 0; k < config.best_k; ++k) draws.push_back(noise(k));
+        z = predictor::WithModeSample(config, torch::stack(draws));
       }
-      pred_rel = samples.back();
-      traj = predictor::VarietyL2Loss(torch::stack(samples), batch.pred_rel,
-                                      batch.scale, batch.seq_start_end,
-                                      config.traj_loss_in_pixels,
-                                      /*per_window=*/true,
-                                      config.traj_loss_ade);
+      const torch::Tensor samples =
+          model.generator()->ForwardSamples(batch, maps, config.best_k, z);
+      pred_rel = samples[config.best_k - 1];
+      // With mode_first_sample, sample 0 (z = 0) is the point prediction:
+      // the plain L_traj; the variety loss covers the random samples.
+      const bool mode = config.mode_first_sample && z.defined();
+      traj = predictor::VarietyL2Loss(
+          mode ? samples.slice(0, 1) : samples, batch.pred_rel, batch.scale,
+          batch.seq_start_end, config.traj_loss_in_pixels,
+          !config.variety_per_agent, config.traj_loss_ade,
+          config.variety_mean_weight);
+      if (mode) {
+        traj = traj + predictor::TrajectoryL2Loss(
+                          samples[0], batch.pred_rel, batch.scale,
+                          config.traj_loss_in_pixels, config.traj_loss_ade);
+      }
     } else {
       pred_rel = model.generator()->forward(batch, maps, noise(0));
       traj = predictor::TrajectoryL2Loss(pred_rel, batch.pred_rel, batch.scale,

@@ -61,6 +61,13 @@ struct TrainOptions {
   // one draw made the per-epoch validation error jump by ~0.4 px between
   // epochs on the real data's small validation splits.
   int val_samples = 4;
+  // Model selection and early stopping by the validation best-of-K error
+  // (per agent, the smallest ADE over K draws: what a variety-trained model
+  // is for) instead of the expected single-sample error; 0 or 1 = single
+  // sample; < 0 = best_k when the model is variety-trained (best_k > 1),
+  // else single sample. Validation then draws max(val_samples, K) samples
+  // per window and reports both.
+  int select_best_of = -1;
   // Exponential moving average of the generator-side weights (networks and
   // maps) with this decay per step, 0 = off. When on, validation, model
   // selection and the saved best model use the averaged weights while
@@ -87,6 +94,9 @@ struct EpochStats {
   double d_loss = 0, g_total = 0, g_score = 0, g_traj = 0;
   double image = 0, labels = 0, sparsity = 0;
   double val_ade = 0, val_fde = 0;
+  // Best-of-K validation errors (K = TrainOptions::select_best_of; 0 when
+  // off).
+  double val_min_ade = 0, val_min_fde = 0;
   double seconds = 0;
   int64_t windows = 0;
 };
@@ -94,7 +104,10 @@ struct EpochStats {
 struct TrainResult {
   std::vector<EpochStats> history;
   int best_epoch = -1;
+  // The selected epoch's validation errors (single sample, and best-of-K
+  // when selecting by it).
   double best_val_ade = 0, best_val_fde = 0;
+  double best_val_min_ade = 0, best_val_min_fde = 0;
   // out_dir/best: the selected model (networks, maps, model.json).
   std::string best_dir;
   bool stopped_early = false;     // by time_limit_seconds
