@@ -6,6 +6,7 @@ add_library(dcm_predictor
   kalman.cc
   linear_predictor.cc
   metrics.cc
+  sample_metrics.cc
   model_config.cc
   context_maps.cc
   sgan.cc
@@ -23,6 +24,7 @@ dcm_target_warnings(dcm_predictor)
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME predictor_test
     SOURCES constant_velocity_test.cc kalman_test.cc linear_predictor_test.cc metrics_test.cc
+            sample_metrics_test.cc
     DEPS dcm::predictor)
   # All LibTorch tests in one executable (each torch process costs ~0.5 s).
   dcm_add_test(NAME predictor_model_test
