@@ -158,6 +158,86 @@ TEST_F(DcmTrainCliTest, EvalWritesTheTableAndJsonForEveryModel) {
   EXPECT_NE(table.find("| synth |"), std::string::npos) << table;
 }
 
+// `eval --samples K` adds the sample metrics (docs/metrics.md) to the JSON
+// and the Markdown. Constant velocity returns one sample whatever K is: its
+// best-of-K is its single sample, its spread 0, and its KDE degenerate.
+TEST_F(DcmTrainCliTest, EvalWithSamplesWritesTheSampleMetrics) {
+  const std::string json_path = *dir_ + "/eval_samples.json";
+  const std::string md_path = *dir_ + "/eval_samples.md";
+  const CommandResult r =
+      RunCommand(Train() + " eval" + SynthFlags() + " --model cv --samples 3" +
+                 " --json " + json_path + " --markdown " + md_path);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(json_path);
+  const nlohmann::json j = nlohmann::json::parse(in);
+  const nlohmann::json& m = j["models"][0];
+  EXPECT_EQ(m["num_samples"], 3);
+  EXPECT_EQ(m["collision_distance_m"], 0.1);
+  const nlohmann::json& scene = m["scenes"]["synth"];
+  const nlohmann::json& s = scene["samples"];
+  EXPECT_EQ(s["k_min"], 1);
+  EXPECT_EQ(s["k_max"], 1);
+  EXPECT_EQ(s["agents"], scene["pixels"]["agents"]);
+  for (const char* unit : {"pixels", "metres"}) {
+    const nlohmann::json& u = s[unit];
+    for (const char* rule :
+         {"min_per_agent", "min_per_window", "single_sample"}) {
+      EXPECT_NEAR(u[rule]["ade"].get<double>(),
+                  scene[unit]["ade"].get<double>(), 1e-9)
+          << unit << " " << rule;
+      EXPECT_NEAR(u[rule]["fde"].get<double>(),
+                  scene[unit]["fde"].get<double>(), 1e-9)
+          << unit << " " << rule;
+    }
+    EXPECT_EQ(u["spread"].get<double>(), 0.0) << unit;
+    EXPECT_TRUE(u["kde_nll"].is_null()) << unit;
+    EXPECT_EQ(u["kde_nll_floored"].get<double>(), 20.0) << unit;
+    EXPECT_EQ(u["kde_degenerate_agents"], s["agents"]) << unit;
+  }
+  // The synthetic pedestrians walk on walkable ground (synth/behaviour_test:
+  // >= 99% of their points) and stay inside the image.
+  const double truth_off = s["non_walkable"]["truth"].get<double>();
+  const double cv_off = s["non_walkable"]["predicted"].get<double>();
+  EXPECT_GE(truth_off, 0.0);
+  EXPECT_LT(truth_off, 0.02);
+  EXPECT_GE(cv_off, 0.0);
+  EXPECT_LE(cv_off, 1.0);
+  EXPECT_EQ(s["outside_image"]["truth"].get<double>(), 0.0);
+  // Nothing is outside, so off walkable ground = non-walkable.
+  EXPECT_EQ(s["off_walkable"]["truth"].get<double>(), truth_off);
+  ASSERT_EQ(s["masks"].size(), 1u);
+  EXPECT_EQ(s["masks"][0]["mask"], "synth/walkable.png");
+  const nlohmann::json& truth_classes = s["masks"][0]["truth"]["class_shares"];
+  EXPECT_NEAR(truth_classes.value("0", 0.0), truth_off, 1e-12);
+  // Truth and prediction count 8 points per agent (one sample each).
+  EXPECT_EQ(s["masks"][0]["truth"]["points"].get<int64_t>(),
+            8 * s["agents"].get<int64_t>());
+  EXPECT_EQ(s["masks"][0]["predicted"]["points"],
+            s["masks"][0]["truth"]["points"]);
+  // Collision shares over the same (sample, pair) combinations.
+  const nlohmann::json& counts = s["collision_counts"];
+  EXPECT_GT(counts["truth"]["pairs"].get<int64_t>(), 0);
+  EXPECT_EQ(counts["predicted"]["pairs"], counts["truth"]["pairs"]);
+  for (const char* who : {"predicted", "truth"}) {
+    const double share = s["collisions"][who].get<double>();
+    EXPECT_GE(share, 0.0) << who;
+    EXPECT_LE(share, 1.0) << who;
+  }
+  // One scene: the average row is the scene.
+  EXPECT_EQ(m["average"]["samples"]["non_walkable"], s["non_walkable"]);
+  std::ifstream md(md_path);
+  const std::string table((std::istreambuf_iterator<char>(md)),
+                          std::istreambuf_iterator<char>());
+  EXPECT_NE(table.find("best of 3 per agent"), std::string::npos) << table;
+  EXPECT_NE(table.find("Sample metrics in pixels"), std::string::npos) << table;
+  EXPECT_NE(table.find("Sample metrics in metres"), std::string::npos) << table;
+  EXPECT_NE(table.find("| cv | synth | 1 |"), std::string::npos) << table;
+  EXPECT_NE(table.find("| non-walkable | outside image | off walkable | "
+                       "collisions |"),
+            std::string::npos)
+      << table;
+}
+
 TEST_F(DcmTrainCliTest, RenderWritesTracksAndLabelPictures) {
   const std::string out = *dir_ + "/render";
   const CommandResult r =

@@ -173,6 +173,8 @@ absl::Status RunEval(const EvalOptions& options) {
   }
   EvaluateOptions eval;
   eval.split = split_kind;
+  eval.num_samples = options.num_samples;
+  eval.data_root = options.scenes.data_root;
   std::vector<EvaluationResult> results;
   for (auto& model : models) {
     spdlog::info("evaluating {} on the {} split of {} scene(s)", model->name(),
@@ -198,11 +200,16 @@ absl::Status RunEval(const EvalOptions& options) {
       spdlog::info("wrote {}", path);
     }
   }
-  std::printf("ADE / FDE in pixels, %s split, single sample\n%s\n",
-              options.split.c_str(),
-              FormatTable(results, /*metres=*/false).c_str());
-  std::printf("ADE / FDE in metres\n%s",
+  const std::string samples =
+      options.num_samples == 1
+          ? "single sample"
+          : absl::StrCat("best of ", options.num_samples, " per agent");
+  std::printf("ADE / FDE in pixels, %s split, %s\n%s\n", options.split.c_str(),
+              samples.c_str(), FormatTable(results, /*metres=*/false).c_str());
+  std::printf("ADE / FDE in metres\n%s\n",
               FormatTable(results, /*metres=*/true).c_str());
+  const std::string sample_tables = FormatSampleMarkdown(results);
+  std::fputs(sample_tables.c_str(), stdout);
   if (!options.json_path.empty()) {
     RETURN_IF_ERROR(WriteFileAtomically(options.json_path,
                                         ResultsToJson(results).dump(2) + "\n"));
@@ -210,10 +217,10 @@ absl::Status RunEval(const EvalOptions& options) {
   if (!options.markdown_path.empty()) {
     RETURN_IF_ERROR(WriteFileAtomically(
         options.markdown_path,
-        absl::StrCat(
-            "ADE / FDE in pixels (", options.split,
-            " split, single sample)\n\n", FormatMarkdownTable(results, false),
-            "\nADE / FDE in metres\n\n", FormatMarkdownTable(results, true))));
+        absl::StrCat("ADE / FDE in pixels (", options.split, " split, ",
+                     samples, ")\n\n", FormatMarkdownTable(results, false),
+                     "\nADE / FDE in metres\n\n",
+                     FormatMarkdownTable(results, true), "\n", sample_tables)));
   }
   return absl::OkStatus();
 }

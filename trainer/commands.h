@@ -85,6 +85,10 @@ struct EvalOptions {
   uint64_t seed = 1;
   // "train", "val" or "test".
   std::string split = "test";
+  // Samples drawn per window (K): Table I is best-of-K per agent, and the
+  // sample metrics (minADE / minFDE per agent and per window, one-sample
+  // errors, KDE-NLL, spread) use all K. Deterministic baselines return one.
+  int num_samples = 1;
   // Write the results as JSON here; empty = don't.
   std::string json_path;
   // Write the Markdown table here; empty = don't.
@@ -92,8 +96,9 @@ struct EvalOptions {
   // Write example predictions per scene and model as PNG here; empty = don't.
   std::string plots_dir;
 };
-// Prints the paper's Table I (ADE / FDE in pixels, then in metres) for the
-// chosen models and writes the requested files.
+// Prints the paper's Table I (ADE / FDE in pixels, then in metres) and the
+// sample metrics (trainer/evaluate.h FormatSampleMarkdown) for the chosen
+// models and writes the requested files.
 absl::Status RunEval(const EvalOptions& options);
 
 }  // namespace dcm::trainer

@@ -27,6 +27,9 @@ struct LoadedScenes {
   std::vector<SceneData> scenes;
   std::vector<SceneTrainingData> training;
   nlohmann::json data;
+  // The data root the scenes were loaded from (their label masks, for the
+  // evaluation's non-walkable shares).
+  std::string data_root;
 };
 
 // The scenes of `options.scenes`, split as `options.disjoint_splits` says.
@@ -36,6 +39,7 @@ absl::StatusOr<LoadedScenes> LoadForTraining(
   const bool disjoint_splits = options.disjoint_splits;
   ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs, SelectScenes(selection));
   LoadedScenes loaded;
+  loaded.data_root = selection.data_root;
   loaded.data["scenes"] = nlohmann::json::array();
   loaded.data["disjoint_splits"] = disjoint_splits;
   PrepareOptions prepare;
@@ -118,13 +122,15 @@ struct RowOutcome {
   TrainResult train;
 };
 
-absl::StatusOr<EvaluationResult> EvaluateSplit(
-    WindowPredictor& model, const std::vector<SceneData>& scenes, int samples,
-    Split split = Split::kTest) {
+absl::StatusOr<EvaluationResult> EvaluateSplit(WindowPredictor& model,
+                                               const LoadedScenes& loaded,
+                                               int samples,
+                                               Split split = Split::kTest) {
   EvaluateOptions eval;
   eval.split = split;
   eval.num_samples = samples;
-  return Evaluate(model, scenes, eval);
+  eval.data_root = loaded.data_root;
+  return Evaluate(model, loaded.scenes, eval);
 }
 
 // Writes one example-predictions picture per scene for `model`.
@@ -157,11 +163,11 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   ASSIGN_OR_RETURN(std::unique_ptr<WindowPredictor> model,
                    LoadLearnedPredictor(outcome.train.best_dir, options.row,
                                         train.threads, train.seed));
-  ASSIGN_OR_RETURN(outcome.single, EvaluateSplit(*model, loaded.scenes, 1));
+  ASSIGN_OR_RETURN(outcome.single, EvaluateSplit(*model, loaded, 1));
   ASSIGN_OR_RETURN(outcome.validation,
-                   EvaluateSplit(*model, loaded.scenes, 1, Split::kVal));
+                   EvaluateSplit(*model, loaded, 1, Split::kVal));
   ASSIGN_OR_RETURN(outcome.best_of,
-                   EvaluateSplit(*model, loaded.scenes, options.best_of));
+                   EvaluateSplit(*model, loaded, options.best_of));
   RETURN_IF_ERROR(WriteExamples(*model, loaded, options.scenes.data_root,
                                 pictures_dir + "/predictions"));
   if (train.model.use_maps) {
@@ -189,8 +195,9 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   return outcome;
 }
 
-// The test-split tables (pixels, metres, best of k) and the selected models'
-// validation-split table.
+// The test-split tables (pixels, metres, best of k), the selected models'
+// validation-split table and the sample metrics of the best-of-k
+// evaluation.
 std::string TableMarkdown(const std::vector<EvaluationResult>& single,
                           const std::vector<EvaluationResult>& best_of, int k,
                           const std::vector<EvaluationResult>& validation) {
@@ -205,7 +212,9 @@ std::string TableMarkdown(const std::vector<EvaluationResult>& single,
       FormatMarkdownTable(best_of, false),
       "\n## ADE / FDE in pixels, validation split (the selected models), "
       "single sample\n\n",
-      FormatMarkdownTable(validation, false));
+      FormatMarkdownTable(validation, false),
+      "\n## Sample metrics, test split, ", k,
+      " samples asked (docs/metrics.md)\n\n", FormatSampleMarkdown(best_of));
 }
 
 }  // namespace
@@ -220,9 +229,9 @@ absl::Status RunTrain(const TrainCommandOptions& options) {
   if (options.train.distributed.rank != 0) return absl::OkStatus();
   ASSIGN_OR_RETURN(auto cv, MakeBaseline("cv"));
   ASSIGN_OR_RETURN(const EvaluationResult cv_result,
-                   EvaluateSplit(*cv, loaded.scenes, 1));
+                   EvaluateSplit(*cv, loaded, 1));
   ASSIGN_OR_RETURN(const EvaluationResult cv_val,
-                   EvaluateSplit(*cv, loaded.scenes, 1, Split::kVal));
+                   EvaluateSplit(*cv, loaded, 1, Split::kVal));
   const std::vector<EvaluationResult> single = {cv_result, outcome.single};
   const std::vector<EvaluationResult> best = {cv_result, outcome.best_of};
   const std::vector<EvaluationResult> val = {cv_val, outcome.validation};
@@ -274,10 +283,9 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
     if (row == "linear" || row == "cv") {
       ASSIGN_OR_RETURN(auto model, MakeBaseline(row));
       spdlog::info("row {}: evaluating", row);
-      ASSIGN_OR_RETURN(EvaluationResult r,
-                       EvaluateSplit(*model, loaded.scenes, 1));
+      ASSIGN_OR_RETURN(EvaluationResult r, EvaluateSplit(*model, loaded, 1));
       ASSIGN_OR_RETURN(EvaluationResult v,
-                       EvaluateSplit(*model, loaded.scenes, 1, Split::kVal));
+                       EvaluateSplit(*model, loaded, 1, Split::kVal));
       validation.push_back(v);
       RETURN_IF_ERROR(WriteExamples(*model, loaded, learned.scenes.data_root,
                                     options.out_dir + "/predictions"));

@@ -260,6 +260,13 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   eval_cmd->add_option("--split", eval.split, "train, val or test")
       ->capture_default_str();
+  eval_cmd
+      ->add_option("--samples", eval.num_samples,
+                   "Samples per window (K): Table I is best-of-K per agent; "
+                   "the sample metrics (minADE/minFDE per agent and per "
+                   "window, one-sample errors, KDE-NLL, spread) use all K")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   eval_cmd->add_option("--checkpoint", eval.checkpoints,
                        "Trained models to evaluate (comma separated): a run "
                        "directory's best/; without --model only these")
