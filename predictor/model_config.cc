@@ -220,11 +220,19 @@ absl::StatusOr<ModelConfig> ModelConfigFromJson(const nlohmann::json& j) {
 
 absl::StatusOr<ModelConfig> ModelConfigForRow(absl::string_view row) {
   ModelConfig c;
-  // "<row>-20v": the row trained with Social GAN's variety loss, k = 20.
+  // "<row>-20v": the row's variety-trained twin (docs/training.md,
+  // "Samples worth drawing"): Social GAN's variety loss with k = 20, taken
+  // per agent with one z per agent, and sample 0 at z = 0 trained as the
+  // point prediction. Social GAN's own rule (one z and one best sample per
+  // window, every sample random) is the same row with variety_per_agent,
+  // mode_first_sample false and noise_mix global.
   constexpr absl::string_view kVariety = "-20v";
   if (absl::EndsWith(row, kVariety)) {
     row.remove_suffix(kVariety.size());
     c.best_k = 20;
+    c.variety_per_agent = true;
+    c.noise_mix = NoiseMix::kPerAgent;
+    c.mode_first_sample = true;
   }
   if (row == "sgan") {
     c.use_maps = false;

@@ -1,5 +1,7 @@
 #include "predictor/model_config.h"
 
+#include <cstring>
+
 #include "gtest/gtest.h"
 
 namespace dcm::predictor {
@@ -141,6 +143,26 @@ TEST(ModelConfigTest, PaperRows) {
     EXPECT_TRUE(ValidateModelConfig(*ModelConfigForRow(row)).ok()) << row;
   }
   EXPECT_FALSE(ModelConfigForRow("ours-nolabels").ok());
+  // The variety-trained twins: the row's flags plus the sampling recipe.
+  for (const char* row : {"sgan-20v", "sgan-p-20v", "ours-20v",
+                          "ours-no-pooling-20v", "ours-no-labels-20v"}) {
+    auto twin = ModelConfigForRow(row);
+    ASSERT_TRUE(twin.ok()) << row;
+    const std::string base(row, std::strlen(row) - 4);
+    auto plain = ModelConfigForRow(base);
+    ASSERT_TRUE(plain.ok()) << base;
+    EXPECT_EQ(plain->best_k, 1) << base;
+    EXPECT_FALSE(plain->mode_first_sample) << base;
+    EXPECT_EQ(twin->best_k, 20) << row;
+    EXPECT_TRUE(twin->variety_per_agent && twin->mode_first_sample) << row;
+    EXPECT_EQ(twin->noise_mix, NoiseMix::kPerAgent) << row;
+    EXPECT_EQ(twin->use_maps, plain->use_maps) << row;
+    EXPECT_EQ(twin->use_pooling, plain->use_pooling) << row;
+    EXPECT_EQ(twin->use_labels, plain->use_labels) << row;
+    EXPECT_TRUE(ValidateModelConfig(*twin).ok()) << row;
+  }
+  EXPECT_FALSE(ModelConfigForRow("ours-20").ok());
+  EXPECT_FALSE(ModelConfigForRow("-20v").ok());
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -90,6 +91,18 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.map_features > 0) c.map_features = o.map_features;
   if (o.resnet_base_width > 0) c.resnet_base_width = o.resnet_base_width;
   if (o.best_k > 0) c.best_k = o.best_k;
+  if (o.variety_per_agent >= 0) c.variety_per_agent = o.variety_per_agent == 1;
+  if (o.variety_mean_weight >= 0) c.variety_mean_weight = o.variety_mean_weight;
+  if (o.mode_first_sample >= 0) c.mode_first_sample = o.mode_first_sample == 1;
+  if (o.noise_dim >= 0) c.noise_dim = o.noise_dim;
+  if (o.noise_mix == "global") {
+    c.noise_mix = predictor::NoiseMix::kGlobal;
+  } else if (o.noise_mix == "per-agent") {
+    c.noise_mix = predictor::NoiseMix::kPerAgent;
+  } else if (!o.noise_mix.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "noise_mix must be 'global' or 'per-agent', got '", o.noise_mix, "'"));
+  }
   if (o.aux_patches_per_scene > 0)
     c.aux_patches_per_scene = o.aux_patches_per_scene;
   if (o.residual_decoder >= 0) c.residual_decoder = o.residual_decoder == 1;
@@ -133,17 +146,22 @@ absl::StatusOr<EvaluationResult> EvaluateSplit(WindowPredictor& model,
   return Evaluate(model, loaded.scenes, eval);
 }
 
-// Writes one example-predictions picture per scene for `model`.
+// Writes two pictures per scene for `model`: one sample for six test
+// windows (<scene>_<model>_examples.png) and `num_samples` samples for three
+// (<scene>_<model>_samples.png).
 absl::Status WriteExamples(WindowPredictor& model, const LoadedScenes& loaded,
-                           const std::string& data_root,
-                           const std::string& dir) {
+                           const std::string& data_root, const std::string& dir,
+                           int num_samples) {
   RETURN_IF_ERROR(MakeDirectories(dir));
   for (size_t s = 0; s < loaded.scenes.size(); ++s) {
-    const std::string path = absl::StrCat(dir, "/", loaded.scenes[s].spec.name,
-                                          "_", model.name(), "_examples.png");
-    RETURN_IF_ERROR(RenderExamplePredictions(model, loaded.scenes[s], data_root,
-                                             loaded.training[s].windows[2],
-                                             WindowOptions{}, 6, path));
+    const std::string prefix =
+        absl::StrCat(dir, "/", loaded.scenes[s].spec.name, "_", model.name());
+    RETURN_IF_ERROR(RenderExamplePredictions(
+        model, loaded.scenes[s], data_root, loaded.training[s].windows[2],
+        WindowOptions{}, 6, prefix + "_examples.png"));
+    RETURN_IF_ERROR(RenderExamplePredictions(
+        model, loaded.scenes[s], data_root, loaded.training[s].windows[2],
+        WindowOptions{}, 3, prefix + "_samples.png", num_samples));
   }
   return absl::OkStatus();
 }
@@ -169,7 +187,8 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   ASSIGN_OR_RETURN(outcome.best_of,
                    EvaluateSplit(*model, loaded, options.best_of));
   RETURN_IF_ERROR(WriteExamples(*model, loaded, options.scenes.data_root,
-                                pictures_dir + "/predictions"));
+                                pictures_dir + "/predictions",
+                                options.best_of));
   if (train.model.use_maps) {
     RETURN_IF_ERROR(
         RenderLearnedMaps(outcome.train.best_dir,
@@ -279,6 +298,10 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
   std::vector<EvaluationResult> single, best, validation;
   // Per learned row: what training did (epochs run, the selected epoch).
   nlohmann::json training = nlohmann::json::object();
+  const bool has_variety_ours =
+      std::find(options.rows.begin(), options.rows.end(), "ours-20v") !=
+      options.rows.end();
+  const std::string published_row = has_variety_ours ? "ours-20v" : "ours";
   for (const std::string& row : options.rows) {
     if (row == "linear" || row == "cv") {
       ASSIGN_OR_RETURN(auto model, MakeBaseline(row));
@@ -288,15 +311,18 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
                        EvaluateSplit(*model, loaded, 1, Split::kVal));
       validation.push_back(v);
       RETURN_IF_ERROR(WriteExamples(*model, loaded, learned.scenes.data_root,
-                                    options.out_dir + "/predictions"));
+                                    options.out_dir + "/predictions",
+                                    learned.best_of));
       single.push_back(r);
       best.push_back(r);
       continue;
     }
     TrainCommandOptions row_options = learned;
     row_options.row = row;
-    // Only the full model is published; the ablations are for the table.
-    if (row != "ours") row_options.store_dir.clear();
+    // Only the full model is published, its variety-trained twin when the
+    // table has one (its samples are a distribution); the ablations are
+    // for the table.
+    if (row != published_row) row_options.store_dir.clear();
     ASSIGN_OR_RETURN(
         const RowOutcome outcome,
         TrainAndEvaluate(loaded, row_options, options.out_dir + "/runs/" + row,

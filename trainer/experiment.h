@@ -80,10 +80,13 @@ struct ExperimentOptions {
   bool quick = false;
   bool quick_keeps_learned = false;
   uint64_t synth_seed = 1;
-  // Rows of the table, in order.
-  std::vector<std::string> rows = {"linear",        "cv",   "sgan",
-                                   "sgan-p",        "ours", "ours-no-pooling",
-                                   "ours-no-labels"};
+  // Rows of the table, in order: the paper's, then their variety-trained
+  // twins ("-20v", ModelConfigForRow).
+  std::vector<std::string> rows = {
+      "linear",          "cv",          "sgan",
+      "sgan-p",          "ours",        "ours-no-pooling",
+      "ours-no-labels",  "sgan-20v",    "sgan-p-20v",
+      "ours-20v",        "ours-no-pooling-20v", "ours-no-labels-20v"};
   // Training options shared by the learned rows (model config per row).
   TrainCommandOptions learned;
 };

@@ -769,9 +769,14 @@ absl::StatusOr<TrainResult> TrainImpl(
   for (const EpochStats& e : result.history) epoch_seconds += e.seconds;
   spdlog::info(
       "[{}] done: {} epochs in {:.0f}s of training ({:.0f}s in this process); "
-      "best val ADE/FDE {:.2f}/{:.2f} px at epoch {}",
+      "best val ADE/FDE {:.2f}/{:.2f} px{} at epoch {}",
       options.run_name, result.history.size(), epoch_seconds, result.seconds,
-      result.best_val_ade, result.best_val_fde, result.best_epoch);
+      result.best_val_ade, result.best_val_fde,
+      best_of_k > 1 ? absl::StrFormat(" (best-of-%d %.2f/%.2f, selected on)",
+                                      best_of_k, result.best_val_min_ade,
+                                      result.best_val_min_fde)
+                    : std::string(),
+      result.best_epoch);
   return result;
 }
 

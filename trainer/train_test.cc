@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -219,6 +220,60 @@ TEST_F(TrainTest, SavedModelPredictsLikeItsValidationAndPublishes) {
   auto second = PublishModel(result->best_dir, store_dir, {});
   ASSERT_TRUE(second.ok());
   EXPECT_EQ(second->weights, published->weights + 1);
+}
+
+// A variety-trained twin (the "-20v" recipe with k = 4): validation reports
+// the best-of-4 error beside the single-sample one and selects on it; the
+// saved model's sample 0 is the mode (the same whatever the seed) and its
+// other samples differ from it for every agent.
+TEST_F(TrainTest, VarietyTwinSelectsOnBestOfKAndSamplesSpreadAroundTheMode) {
+  TrainOptions options = SmallRun("variety", 3);
+  auto config = predictor::ModelConfigForRow("sgan-p-20v");
+  ASSERT_TRUE(config.ok());
+  options.model = *config;
+  options.model.best_k = 4;
+  auto result = Train(*training_, options);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->history.size(), 3u);
+  double best = 0;
+  int best_epoch = -1;
+  for (const EpochStats& e : result->history) {
+    EXPECT_GT(e.val_min_ade, 0);
+    EXPECT_LT(e.val_min_ade, e.val_ade);  // The best of 4 beats one sample.
+    EXPECT_LE(e.val_min_fde, e.val_fde);
+    if (best_epoch < 0 || e.val_min_ade < best) {
+      best = e.val_min_ade;
+      best_epoch = e.epoch;
+    }
+  }
+  EXPECT_EQ(result->best_epoch, best_epoch);
+  EXPECT_DOUBLE_EQ(result->best_val_min_ade, best);
+
+  auto a = LoadLearnedPredictor(result->best_dir, "v", 1, 3);
+  auto b = LoadLearnedPredictor(result->best_dir, "v", 1, 4);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  const Window& w = training_->front().windows[2].front();
+  std::vector<std::vector<Point2>> observed;
+  for (const AgentWindow& agent : w.agents) {
+    observed.emplace_back(agent.pixel.begin(), agent.pixel.begin() + 10);
+  }
+  auto pa = (*a)->Predict(*scene_, observed, 8, 6);
+  auto pb = (*b)->Predict(*scene_, observed, 8, 6);
+  ASSERT_TRUE(pa.ok()) << pa.status();
+  ASSERT_TRUE(pb.ok()) << pb.status();
+  ASSERT_EQ(pa->size(), 6u);
+  for (size_t i = 0; i < w.agents.size(); ++i) {
+    EXPECT_EQ((*pa)[0][i], (*pb)[0][i]) << "agent " << i;  // the mode
+    EXPECT_NE((*pa)[1][i], (*pb)[1][i]) << "agent " << i;
+    // Spread: the mean distance of the six final points to their mean.
+    Point2 mean{0, 0};
+    for (const auto& sample : *pa) mean = mean + (1.0 / 6) * sample[i].back();
+    double spread = 0;
+    for (const auto& sample : *pa)
+      spread += Distance(sample[i].back(), mean) / 6;
+    EXPECT_GT(spread, 1e-3) << "agent " << i;
+  }
 }
 
 TEST_F(TrainTest, CorruptOrMismatchedCheckpointsFailCleanly) {

@@ -87,6 +87,25 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
                   "the mean single-sample errors over them)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--variety-per-agent", o->variety_per_agent,
+                  "1: the variety loss keeps each agent's best sample; 0: "
+                  "each window's (Social GAN's rule, default)")
+      ->check(CLI::Range(0, 1));
+  cmd->add_option("--variety-mean-weight", o->variety_mean_weight,
+                  "With --best-k > 1: add this weight x the mean of the k "
+                  "samples' L_traj to the variety loss (0 = Social GAN's)");
+  cmd->add_option("--mode-first-sample", o->mode_first_sample,
+                  "1: sample 0 of every prediction is the noise's mode (z = "
+                  "0), the model's point prediction; 0: all samples random")
+      ->check(CLI::Range(0, 1));
+  cmd->add_option("--noise-dim", o->noise_dim,
+                  "Size of the generator's noise z (default: the model's, 8; "
+                  "0 = deterministic)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--noise-mix", o->noise_mix,
+                  "global: one z per window (default); per-agent: one per "
+                  "agent")
+      ->check(CLI::IsMember({"global", "per-agent"}));
   cmd->add_option("--map-init-std", o->map_init_std,
                   "Std of the maps' Gaussian initialisation (default: the "
                   "model's)");
@@ -102,6 +121,10 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
                   "Spacing (pixels) of the patch's samples: s > 1 reads the "
                   "same patch-size x patch-size samples over a window s times "
                   "as wide (default: the model's, 1, the paper's)")
+  cmd->add_option("--select-best-of", t.select_best_of,
+                  "Select the model (and stop early) by the validation "
+                  "best-of-K ADE with this K (0 = the single-sample ADE; "
+                  "default: best-k for a variety-trained model, else 0)");
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--decoder-map-read", o->decoder_map_read,
                 "The decoder also reads the map at each predicted position, "
@@ -137,7 +160,8 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
       ->check(CLI::PositiveNumber);
   cmd->add_option(
       "--store", o->store_dir,
-      "Publish the selected model (Ours) into this checkpoint store");
+      "Publish the selected model into this checkpoint store (experiment: "
+      "the ours-20v row when it is one of the rows, else ours)");
   return epochs;
 }
 

@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -318,6 +319,37 @@ TEST_F(ServerE2ETest, PredictionOverRpcEqualsPredictWindowsOnTheSameCheckpoint) 
                   0.05 * expected[0][b][t].x + 1, 1e-4);
       EXPECT_NEAR(in_meters.agents(b).samples(0).points(t).y(),
                   0.05 * expected[0][b][t].y + 2, 1e-4);
+    }
+  }
+}
+
+// num_samples = the server's cap (20): every agent gets 20 different
+// trajectories (one batched forward over the samples; the noise reaches the
+// output), and a second call with the same seed repeats them exactly.
+TEST_F(ServerE2ETest, TwentySamplesAreTwentyDistinctTrajectoriesPerAgent) {
+  Start();
+  const auto tracks = Tracks(3, ObsLen());
+  PredictResponse a, b;
+  ASSERT_TRUE(Predict(Request("alpha", tracks, 20, 5), &a).ok());
+  ASSERT_TRUE(Predict(Request("alpha", tracks, 20, 5), &b).ok());
+  ASSERT_EQ(a.agents_size(), 3);
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_EQ(a.agents(i).samples_size(), 20);
+    for (int k = 0; k < 20; ++k) {
+      const auto& sk = a.agents(i).samples(k);
+      for (int m = 0; m < k; ++m) {
+        const auto& sm = a.agents(i).samples(m);
+        double gap = 0;
+        for (int t = 0; t < sk.points_size(); ++t) {
+          gap = std::max(gap, std::hypot(sk.points(t).x() - sm.points(t).x(),
+                                         sk.points(t).y() - sm.points(t).y()));
+        }
+        EXPECT_GT(gap, 1e-6) << "agent " << i << " samples " << m << ", " << k;
+      }
+      for (int t = 0; t < sk.points_size(); ++t) {
+        EXPECT_EQ(sk.points(t).x(), b.agents(i).samples(k).points(t).x());
+        EXPECT_EQ(sk.points(t).y(), b.agents(i).samples(k).points(t).y());
+      }
     }
   }
 }
