@@ -233,6 +233,12 @@ absl::StatusOr<Manifest> ParseManifest(absl::string_view text) {
   } catch (const nlohmann::json::parse_error& e) {
     return absl::InvalidArgumentError(
         absl::StrCat("not valid JSON at byte ", e.byte, ": ", e.what()));
+  } catch (const nlohmann::json::exception& e) {
+    // Not only parse_error: a number beyond double ("1e400") throws
+    // out_of_range (found by fuzz/manifest_fuzzer.cc; it terminated the
+    // process that scanned such a manifest).
+    return absl::InvalidArgumentError(
+        absl::StrCat("not valid JSON: ", e.what()));
   }
   return ManifestFromJson(json);
 }

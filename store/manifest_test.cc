@@ -115,6 +115,21 @@ TEST(ManifestTest, NotJsonIsInvalidArgument) {
   EXPECT_NE(got.status().message().find("not valid JSON"), std::string::npos);
 }
 
+// Found by fuzz/manifest_fuzzer.cc: a number beyond double made the JSON
+// parser throw out_of_range, which ParseManifest did not catch, so any
+// process scanning the store terminated.
+TEST(ManifestTest, NumberBeyondDoubleIsInvalidArgument) {
+  for (const char* text :
+       {R"({"files": 41e4649, "version": 1})",
+        R"({"format_version": 1, "kind": "weights", "version": 1e400, "files": []})",
+        R"({"files": [{"path": "a", "size": -1e999, "sha256": "x"}]})"}) {
+    const auto m = ParseManifest(text);
+    EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument) << text;
+    EXPECT_NE(m.status().message().find("not valid JSON"), std::string::npos)
+        << m.status();
+  }
+}
+
 TEST(ManifestTest, NonUtf8MetadataCannotBeSerialized) {
   Manifest m = Example();
   m.metadata["note"] = std::string("\xff\xfe");

@@ -33,6 +33,9 @@ constexpr int kMaxNameAttempts = 16;
 constexpr size_t kMaxVersionDigits = 18;
 constexpr int64_t kMaxVersion = 999'999'999'999'999'999;
 
+// The innermost ScopedCommitCheck of this thread, or null.
+thread_local ScopedCommitCheck* current_commit_check = nullptr;
+
 std::string Join(absl::string_view dir, absl::string_view name) {
   return absl::StrCat(dir, "/", name);
 }
@@ -98,6 +101,19 @@ VersionWriter::VersionWriter(std::string root, Kind kind, std::string scene,
       scene_(std::move(scene)),
       dir_(std::move(dir)),
       lock_(std::move(lock)) {}
+
+ScopedCommitCheck::ScopedCommitCheck(std::function<absl::Status()> check)
+    : check_(std::move(check)), outer_(current_commit_check) {
+  current_commit_check = this;
+}
+
+ScopedCommitCheck::~ScopedCommitCheck() { current_commit_check = outer_; }
+
+absl::Status ScopedCommitCheck::RunCurrent() {
+  if (current_commit_check == nullptr || !current_commit_check->check_)
+    return absl::OkStatus();
+  return current_commit_check->check_();
+}
 
 VersionWriter::~VersionWriter() {
   if (state_ == State::kOpen) Abort().IgnoreError();
@@ -182,6 +198,7 @@ absl::StatusOr<int64_t> VersionWriter::Commit(nlohmann::json metadata,
     RETURN_IF_ERROR(WriteFileAtomically(Join(dir_, kManifestFileName), text));
     wrote_manifest_ = true;
 
+    RETURN_IF_ERROR(ScopedCommitCheck::RunCurrent());
     const std::string target = Join(series, absl::StrCat(number));
     const absl::Status renamed = internal::RenameNoReplace(dir_, target);
     if (absl::IsAlreadyExists(renamed)) {

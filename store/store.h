@@ -15,6 +15,7 @@
 #define DCM_STORE_STORE_H_
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -114,6 +115,32 @@ class VersionWriter {
   State state_ = State::kOpen;
   // Whether dir()/manifest.json is ours (from an earlier failed Commit).
   bool wrote_manifest_ = false;
+};
+
+// Lets code that does not hold a writer veto its commit at the last moment:
+// while a ScopedCommitCheck lives, every VersionWriter::Commit() on the
+// constructing thread calls `check` after the files are hashed and the
+// manifest is written, just before the rename(2) that publishes, and returns
+// check's error instead of publishing when it is not OK (nothing is
+// published; the staging directory is kept as for any Commit error, and
+// removed when the writer is destroyed). The server uses it to drop an
+// upload whose call was cancelled or whose deadline passed while the map was
+// encoded. Scopes nest: the innermost check runs. Not copyable; destroy it
+// on the thread that created it.
+class ScopedCommitCheck {
+ public:
+  explicit ScopedCommitCheck(std::function<absl::Status()> check);
+  ~ScopedCommitCheck();
+  ScopedCommitCheck(const ScopedCommitCheck&) = delete;
+  ScopedCommitCheck& operator=(const ScopedCommitCheck&) = delete;
+
+ private:
+  friend class VersionWriter;
+  // OK without a check on this thread, else the innermost check's result.
+  static absl::Status RunCurrent();
+
+  std::function<absl::Status()> check_;
+  ScopedCommitCheck* const outer_;
 };
 
 // A checkpoint store over one root directory.

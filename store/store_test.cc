@@ -359,6 +359,38 @@ TEST_F(StoreTest, CommitRefusesBadContentAndPublishesNothing) {
   EXPECT_FALSE(fs::exists(root_ + "/weights/1"));
 }
 
+TEST_F(StoreTest, CommitCheckVetoesThePublishOnItsThreadOnly) {
+  const int64_t v1 = PublishWeights();
+  auto writer = store_->BeginVersion(Kind::kMap, "lobby");
+  ASSERT_TRUE(writer.ok()) << writer.status();
+  WriteFile((*writer)->dir() + "/map.pt", "map bytes");
+  int calls = 0;
+  {
+    ScopedCommitCheck outer([] { return absl::InternalError("outer"); });
+    ScopedCommitCheck check([&calls] {
+      ++calls;
+      return absl::CancelledError("upload: the call was cancelled");
+    });
+    auto refused = (*writer)->Commit({});
+    EXPECT_EQ(refused.status().code(), StatusCode::kCancelled)
+        << refused.status();
+    EXPECT_EQ(refused.status().message(), "upload: the call was cancelled");
+    EXPECT_EQ(calls, 1);
+    EXPECT_EQ(CountEntries(root_ + "/maps/lobby"), 0);
+    auto listed = store_->ListVersions(Kind::kMap, "lobby");
+    EXPECT_TRUE(!listed.ok() || listed->empty());
+    // Another thread's commit does not see this thread's check.
+    std::thread other([&] { EXPECT_EQ(PublishWeights("w2"), v1 + 1); });
+    other.join();
+  }
+  // Out of the scopes, the same writer publishes.
+  auto published = (*writer)->Commit({});
+  ASSERT_TRUE(published.ok()) << published.status();
+  EXPECT_EQ(*published, 1);
+  EXPECT_EQ(calls, 1);
+  EXPECT_TRUE(store_->OpenVersion(Kind::kMap, "lobby", 1).ok());
+}
+
 TEST_F(StoreTest, ConcurrentThreadsGetDistinctVersionsThatAllVerify) {
   constexpr int kThreads = 4, kCommitsEach = 5;
   std::vector<std::vector<int64_t>> got(kThreads);
