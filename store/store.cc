@@ -154,6 +154,9 @@ absl::StatusOr<int64_t> VersionWriter::Commit(nlohmann::json metadata,
   manifest.metadata = std::move(metadata);
   ASSIGN_OR_RETURN(manifest.files, HashAndSyncFiles(dir_, wrote_manifest_));
 
+  // A vetoed commit creates nothing outside staging (not even the series
+  // directory); the check runs again just before the rename.
+  RETURN_IF_ERROR(ScopedCommitCheck::RunCurrent());
   // The series directory and its parents, each fsynced into its parent.
   if (kind_ == Kind::kMap) {
     RETURN_IF_ERROR(internal::EnsureDirectory(Join(root_, "maps")));

@@ -119,11 +119,13 @@ class VersionWriter {
 
 // Lets code that does not hold a writer veto its commit at the last moment:
 // while a ScopedCommitCheck lives, every VersionWriter::Commit() on the
-// constructing thread calls `check` after the files are hashed and the
-// manifest is written, just before the rename(2) that publishes, and returns
-// check's error instead of publishing when it is not OK (nothing is
-// published; the staging directory is kept as for any Commit error, and
-// removed when the writer is destroyed). The server uses it to drop an
+// constructing thread calls `check` after the files are hashed (before it
+// creates the series directory), and again after the manifest is written,
+// just before the rename(2) that publishes; the first non-OK result is
+// returned instead of publishing (nothing is published or created outside
+// staging, unless the second call is the one that fails, which can leave an
+// empty series directory; the staging directory is kept as for any Commit
+// error, and removed when the writer is destroyed). The server uses it to drop an
 // upload whose call was cancelled or whose deadline passed while the map was
 // encoded. Scopes nest: the innermost check runs. Not copyable; destroy it
 // on the thread that created it.

@@ -376,7 +376,8 @@ TEST_F(StoreTest, CommitCheckVetoesThePublishOnItsThreadOnly) {
         << refused.status();
     EXPECT_EQ(refused.status().message(), "upload: the call was cancelled");
     EXPECT_EQ(calls, 1);
-    EXPECT_EQ(CountEntries(root_ + "/maps/lobby"), 0);
+    // Not even the series directory was created.
+    EXPECT_FALSE(fs::exists(root_ + "/maps/lobby"));
     auto listed = store_->ListVersions(Kind::kMap, "lobby");
     EXPECT_TRUE(!listed.ok() || listed->empty());
     // Another thread's commit does not see this thread's check.
@@ -388,6 +389,20 @@ TEST_F(StoreTest, CommitCheckVetoesThePublishOnItsThreadOnly) {
   ASSERT_TRUE(published.ok()) << published.status();
   EXPECT_EQ(*published, 1);
   EXPECT_EQ(calls, 1);
+  // Inside a passing check's scope it is called twice: before the series
+  // directory is made and just before the rename.
+  auto again = store_->BeginVersion(Kind::kMap, "lobby");
+  ASSERT_TRUE(again.ok()) << again.status();
+  WriteFile((*again)->dir() + "/map.pt", "map bytes 2");
+  int passes = 0;
+  {
+    ScopedCommitCheck check([&passes] {
+      ++passes;
+      return absl::OkStatus();
+    });
+    EXPECT_EQ(*(*again)->Commit({}), 2);
+  }
+  EXPECT_EQ(passes, 2);
   EXPECT_TRUE(store_->OpenVersion(Kind::kMap, "lobby", 1).ok());
 }
 
