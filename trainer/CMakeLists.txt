@@ -2,6 +2,10 @@
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/scenes/ethucy.json DCM_ETHUCY_JSON)
 configure_file(builtin_scenes.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_scenes.cc @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS scenes/ethucy.json)
+# And the leave-one-scene-out protocol's recordings (trainer/loo.h).
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/scenes/ethucy_loo.json DCM_ETHUCY_LOO_JSON)
+configure_file(loo_builtin.cc.in ${CMAKE_CURRENT_BINARY_DIR}/loo_builtin.cc @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS scenes/ethucy_loo.json)
 
 add_library(dcm_trainer
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_scenes.cc
@@ -11,6 +15,9 @@ add_library(dcm_trainer
   distributed_sync.cc
   evaluate.cc
   experiment.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/loo_builtin.cc
+  loo.cc
+  loo_summary.cc
   plots.cc
   publish.cc
   readers.cc
@@ -51,8 +58,8 @@ target_link_libraries(dcm-train PRIVATE dcm::trainer CLI11::CLI11)
 
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME trainer_test
-    SOURCES distributed_test.cc plots_test.cc publish_test.cc readers_test.cc scene_spec_test.cc
-            windows_test.cc
+    SOURCES distributed_test.cc loo_test.cc plots_test.cc publish_test.cc readers_test.cc
+            scene_spec_test.cc windows_test.cc
     DEPS dcm::trainer)
   # The LibTorch training tests, in one executable (each torch process costs
   # ~0.5 s to start).

@@ -16,6 +16,8 @@
 #include "synth/synth.h"
 #include "trainer/dataset.h"
 #include "trainer/evaluate.h"
+#include "trainer/loo.h"
+#include "trainer/loo_summary.h"
 #include "trainer/render_data.h"
 #include "trainer/summary.h"
 #include "trainer/train.h"
@@ -50,6 +52,7 @@ absl::StatusOr<std::vector<SceneSpec>> SelectScenes(
 }
 
 absl::Status RunDataSummary(const DataSummaryOptions& options) {
+  if (options.scenes.protocol == "loo") return RunLooDataSummary(options);
   ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs,
                    SelectScenes(options.scenes));
   std::vector<SceneSummary> summaries;
@@ -62,15 +65,8 @@ absl::Status RunDataSummary(const DataSummaryOptions& options) {
     split.disjoint_agents = options.disjoint_splits;
     summaries.push_back(Summarize(scene, WindowOptions{}, split));
   }
-  const std::string json = SummaryToJson(summaries).dump(2) + "\n";
-  if (options.json_path == "-") {
-    std::fputs(json.c_str(), stdout);
-    return absl::OkStatus();
-  }
-  std::fputs(FormatSummaryTable(summaries).c_str(), stdout);
-  if (!options.json_path.empty())
-    RETURN_IF_ERROR(WriteFileAtomically(options.json_path, json));
-  return absl::OkStatus();
+  return PrintSummary(FormatSummaryTable(summaries), SummaryToJson(summaries),
+                      options.json_path);
 }
 
 absl::Status RunDataSynth(const DataSynthOptions& options) {
@@ -145,6 +141,9 @@ absl::Status RunEval(const EvalOptions& options) {
   std::vector<std::unique_ptr<WindowPredictor>> models;
   for (const std::string& name : options.models) {
     ASSIGN_OR_RETURN(auto model, MakeBaseline(name));
+    // The leave-one-scene-out protocol predicts in metres, as the field.
+    if (options.scenes.protocol == "loo")
+      model = PredictInMetres(std::move(model));
     models.push_back(std::move(model));
   }
   for (const std::string& dir : options.checkpoints) {
@@ -162,16 +161,22 @@ absl::Status RunEval(const EvalOptions& options) {
   if (models.empty())
     return absl::InvalidArgumentError(
         "--model or --checkpoint: nothing to evaluate");
-  ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs,
-                   SelectScenes(options.scenes));
   std::vector<SceneData> scenes;
-  for (const SceneSpec& spec : specs) {
-    spdlog::info("loading scene {}", spec.name);
-    ASSIGN_OR_RETURN(SceneData scene,
-                     LoadScene(spec, options.scenes.data_root));
-    scenes.push_back(std::move(scene));
-  }
   EvaluateOptions eval;
+  if (options.scenes.protocol == "loo") {
+    ASSIGN_OR_RETURN(
+        scenes, LoadLooEvalScenes(LooSourceOf(options.scenes), split_kind));
+    eval.windows = LooWindowOptions();
+  } else {
+    ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs,
+                     SelectScenes(options.scenes));
+    for (const SceneSpec& spec : specs) {
+      spdlog::info("loading scene {}", spec.name);
+      ASSIGN_OR_RETURN(SceneData scene,
+                       LoadScene(spec, options.scenes.data_root));
+      scenes.push_back(std::move(scene));
+    }
+  }
   eval.split = split_kind;
   eval.num_samples = options.num_samples;
   eval.data_root = options.scenes.data_root;
@@ -188,7 +193,7 @@ absl::Status RunEval(const EvalOptions& options) {
     if (options.plots_dir.empty()) continue;
     RETURN_IF_ERROR(MakeDirectories(options.plots_dir));
     for (const SceneData& scene : scenes) {
-      const WindowOptions windows;
+      const WindowOptions windows = eval.windows;
       const SplitWindows split = SplitByTime(scene, MakeWindows(scene, windows),
                                              SplitOptions{}, windows);
       const std::string path =
@@ -204,6 +209,10 @@ absl::Status RunEval(const EvalOptions& options) {
       options.num_samples == 1
           ? "single sample"
           : absl::StrCat("best of ", options.num_samples, " per agent");
+  if (options.scenes.protocol == "loo") {
+    std::printf("Leave-one-scene-out, ADE / FDE in metres (%s split)\n%s\n",
+                options.split.c_str(), FormatLooTable(results).c_str());
+  }
   std::printf("ADE / FDE in pixels, %s split, %s\n%s\n", options.split.c_str(),
               samples.c_str(), FormatTable(results, /*metres=*/false).c_str());
   std::printf("ADE / FDE in metres\n%s\n",

@@ -22,6 +22,14 @@ struct SceneSelection {
   std::string scene_file;
   // Names of the scenes to use; empty = all in the description.
   std::vector<std::string> only;
+  // "paper" (the scene descriptions, split on time) or "loo": the ETH/UCY
+  // leave-one-scene-out layout at data_root (trainer/loo.h); scene_file is
+  // then its description (default trainer/scenes/ethucy_loo.json) and only
+  // names test scenes.
+  std::string protocol = "paper";
+  // For "loo": root of the cameras' homographies, reference images and masks
+  // (../shared/data/ethucy); empty = <data_root>/../ethucy.
+  std::string image_root;
 };
 
 // Returns the selected scene descriptions, in file order. INVALID_ARGUMENT

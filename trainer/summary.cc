@@ -1,8 +1,46 @@
 #include "trainer/summary.h"
 
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgcodecs.hpp>
+
 #include "absl/strings/str_format.h"
+#include "common/file.h"
+#include "common/status.h"
 
 namespace dcm::trainer {
+
+double InsideImageFraction(const SceneData& scene) {
+  int64_t inside = 0;
+  for (const Track& t : scene.tracks) {
+    for (const auto& [frame, p] : t.pixel) {
+      if (p.x >= 0 && p.y >= 0 && p.x < scene.image_width &&
+          p.y < scene.image_height)
+        ++inside;
+    }
+  }
+  const int64_t all = scene.NumAnnotations();
+  return all > 0 ? static_cast<double>(inside) / static_cast<double>(all) : 0.0;
+}
+
+absl::StatusOr<double> OnMaskFraction(const SceneData& scene,
+                                      const std::string& mask_path, int value) {
+  ASSIGN_OR_RETURN(const cv::Mat mask,
+                   ReadImage(mask_path, cv::IMREAD_GRAYSCALE));
+  int64_t on = 0;
+  for (const Track& t : scene.tracks) {
+    for (const auto& [frame, p] : t.pixel) {
+      const double col = std::floor(p.x), row = std::floor(p.y);
+      if (col >= 0 && row >= 0 && col < mask.cols && row < mask.rows &&
+          mask.at<uint8_t>(static_cast<int>(row), static_cast<int>(col)) ==
+              value) {
+        ++on;
+      }
+    }
+  }
+  const int64_t all = scene.NumAnnotations();
+  return all > 0 ? static_cast<double>(on) / static_cast<double>(all) : 0.0;
+}
 
 SceneSummary Summarize(const SceneData& scene,
                        const WindowOptions& window_options,
@@ -16,16 +54,7 @@ SceneSummary Summarize(const SceneData& scene,
     if (scene.frames[i] - scene.frames[i - 1] != scene.spec.frame_step)
       ++s.frame_gaps;
   }
-  int64_t inside = 0;
-  for (const Track& t : scene.tracks) {
-    for (const auto& [frame, p] : t.pixel) {
-      if (p.x >= 0 && p.y >= 0 && p.x < scene.image_width &&
-          p.y < scene.image_height)
-        ++inside;
-    }
-  }
-  s.inside_image =
-      s.annotations > 0 ? static_cast<double>(inside) / s.annotations : 0.0;
+  s.inside_image = InsideImageFraction(scene);
   std::vector<Window> windows = MakeWindows(scene, window_options);
   s.windows = static_cast<int64_t>(windows.size());
   s.samples = CountSamples(windows);
@@ -61,6 +90,18 @@ std::string FormatSummaryTable(const std::vector<SceneSummary>& summaries) {
                         s.split_agents.test_in_train));
   }
   return out;
+}
+
+absl::Status PrintSummary(const std::string& table, const nlohmann::json& json,
+                          const std::string& json_path) {
+  const std::string text = json.dump(2) + "\n";
+  if (json_path == "-") {
+    std::fputs(text.c_str(), stdout);
+    return absl::OkStatus();
+  }
+  std::fputs(table.c_str(), stdout);
+  if (!json_path.empty()) RETURN_IF_ERROR(WriteFileAtomically(json_path, text));
+  return absl::OkStatus();
 }
 
 nlohmann::json SummaryToJson(const std::vector<SceneSummary>& summaries) {

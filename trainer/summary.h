@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "trainer/dataset.h"
 #include "trainer/windows.h"
 
@@ -33,6 +35,16 @@ struct SceneSummary {
   double inside_image = 0.0;
 };
 
+// Returns the share of `scene`'s pixel positions inside its image (0 if it
+// has none).
+double InsideImageFraction(const SceneData& scene);
+
+// Returns the share of `scene`'s pixel positions whose pixel of the mask at
+// `mask_path` (read as 8-bit grey) equals `value`; positions outside the mask
+// count as off it. NOT_FOUND names a mask that cannot be read.
+absl::StatusOr<double> OnMaskFraction(const SceneData& scene,
+                                      const std::string& mask_path, int value);
+
 // Computes the summary of one scene.
 SceneSummary Summarize(const SceneData& scene,
                        const WindowOptions& window_options,
@@ -40,6 +52,12 @@ SceneSummary Summarize(const SceneData& scene,
 
 // Formats summaries as an aligned text table.
 std::string FormatSummaryTable(const std::vector<SceneSummary>& summaries);
+
+// Prints `table` to stdout and writes `json` to `json_path`; with
+// `json_path` "-" prints the JSON instead of the table (data summary's
+// --json).
+absl::Status PrintSummary(const std::string& table, const nlohmann::json& json,
+                          const std::string& json_path);
 
 // Returns the summaries as JSON ({"scenes": [...]}).
 nlohmann::json SummaryToJson(const std::vector<SceneSummary>& summaries);

@@ -28,6 +28,21 @@ void AddSceneFlags(CLI::App* cmd, dcm::trainer::SceneSelection* s,
       ->delimiter(',');
 }
 
+// --protocol and its --image-root (data summary, eval).
+void AddProtocolFlags(CLI::App* cmd, dcm::trainer::SceneSelection* s) {
+  cmd->add_option("--protocol", s->protocol,
+                  "paper: the scene descriptions, split on time; loo: the "
+                  "ETH/UCY leave-one-scene-out layout at --data-root "
+                  "(../shared/data/ethucy_loo; --scenes then names test "
+                  "scenes, --scene-file replaces ethucy_loo.json)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"paper", "loo"}));
+  cmd->add_option("--image-root", s->image_root,
+                  "With --protocol loo: the cameras' H.txt, reference images "
+                  "and masks (default: DATA_ROOT/../ethucy)")
+      ->check(CLI::ExistingDirectory);
+}
+
 // Flags shared by `train` and `experiment` for the learned models.
 // Returns the --epochs option so callers can tell whether it was given.
 CLI::Option* AddLearnedFlags(CLI::App* cmd,
@@ -187,6 +202,7 @@ int main(int argc, char** argv) {
   CLI::App* summary_cmd = data->add_subcommand(
       "summary", "Per scene: pedestrians, frames, windows, samples, splits");
   AddSceneFlags(summary_cmd, &summary.scenes, /*data_root_required=*/true);
+  AddProtocolFlags(summary_cmd, &summary.scenes);
   summary_cmd
       ->add_option("--json", summary.json_path,
                    "Write JSON to FILE ('-' prints JSON instead of the table)")
@@ -276,6 +292,7 @@ int main(int argc, char** argv) {
       "eval",
       "Evaluate baselines and trained models: ADE / FDE in pixels");
   AddSceneFlags(eval_cmd, &eval.scenes, /*data_root_required=*/true);
+  AddProtocolFlags(eval_cmd, &eval.scenes);
   eval_cmd
       ->add_option("--model", eval.models,
                    "Models (comma separated): linear, cv, linear-pykalman, "

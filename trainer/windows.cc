@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <utility>
 
 namespace dcm::trainer {
 
@@ -50,37 +51,83 @@ std::vector<Window> MakeWindows(const SceneData& scene,
       }
       if (complete) window.agents.push_back(std::move(agent));
     }
-    if (!window.agents.empty()) windows.push_back(std::move(window));
+    if (!window.agents.empty() &&
+        static_cast<int>(window.agents.size()) >= options.min_agents) {
+      windows.push_back(std::move(window));
+    }
   }
   return windows;
 }
+
+namespace {
+
+// Index of the first annotated frame >= `frame` in `scene`.
+int FrameIndex(const SceneData& scene, int64_t frame) {
+  return static_cast<int>(
+      std::lower_bound(scene.frames.begin(), scene.frames.end(), frame) -
+      scene.frames.begin());
+}
+
+// SplitByTime's placement for a scene read from several files.
+void SplitBySegment(const SceneData& scene, int64_t span,
+                    std::vector<Window> windows, SplitWindows* out) {
+  std::array<bool, kNumSplits> seen = {false, false, false};
+  for (const SceneSegment& seg : scene.segments) {
+    const int s = static_cast<int>(seg.split);
+    const int first = FrameIndex(scene, seg.first_frame);
+    const int end = FrameIndex(scene, seg.last_frame + 1);
+    out->first_index[s] =
+        seen[s] ? std::min(out->first_index[s], first) : first;
+    out->end_index[s] = seen[s] ? std::max(out->end_index[s], end) : end;
+    seen[s] = true;
+  }
+  for (Window& w : windows) {
+    const int64_t last_frame = w.start_frame + span;
+    auto it = std::find_if(scene.segments.begin(), scene.segments.end(),
+                           [&](const SceneSegment& seg) {
+                             return w.start_frame >= seg.first_frame &&
+                                    last_frame <= seg.last_frame;
+                           });
+    if (it == scene.segments.end()) {
+      ++out->crossing;
+    } else {
+      out->windows[static_cast<int>(it->split)].push_back(std::move(w));
+    }
+  }
+}
+
+}  // namespace
 
 SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
                          const SplitOptions& options,
                          const WindowOptions& window_options) {
   const int n = static_cast<int>(scene.frames.size());
   SplitWindows out;
-  const int train_end = static_cast<int>(std::floor(options.train * n));
-  const int val_end =
-      static_cast<int>(std::floor((options.train + options.val) * n));
-  out.first_index = {0, train_end, val_end};
-  out.end_index = {train_end, val_end, n};
   const int64_t span = static_cast<int64_t>(window_options.seq_len() - 1) *
                        scene.spec.frame_step;
-  for (Window& w : windows) {
-    const int64_t last_frame = w.start_frame + span;
-    bool placed = false;
-    for (int s = 0; s < kNumSplits; ++s) {
-      if (out.first_index[s] >= out.end_index[s]) continue;
-      const int64_t lo = scene.frames[out.first_index[s]];
-      const int64_t hi = scene.frames[out.end_index[s] - 1];
-      if (w.start_frame >= lo && last_frame <= hi) {
-        out.windows[s].push_back(std::move(w));
-        placed = true;
-        break;
+  if (!scene.segments.empty()) {
+    SplitBySegment(scene, span, std::move(windows), &out);
+  } else {
+    const int train_end = static_cast<int>(std::floor(options.train * n));
+    const int val_end =
+        static_cast<int>(std::floor((options.train + options.val) * n));
+    out.first_index = {0, train_end, val_end};
+    out.end_index = {train_end, val_end, n};
+    for (Window& w : windows) {
+      const int64_t last_frame = w.start_frame + span;
+      bool placed = false;
+      for (int s = 0; s < kNumSplits; ++s) {
+        if (out.first_index[s] >= out.end_index[s]) continue;
+        const int64_t lo = scene.frames[out.first_index[s]];
+        const int64_t hi = scene.frames[out.end_index[s] - 1];
+        if (w.start_frame >= lo && last_frame <= hi) {
+          out.windows[s].push_back(std::move(w));
+          placed = true;
+          break;
+        }
       }
+      if (!placed) ++out.crossing;
     }
-    if (!placed) ++out.crossing;
   }
   if (options.disjoint_agents) {
     std::set<int64_t> judged;

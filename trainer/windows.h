@@ -1,7 +1,9 @@
 // Windows and splits exactly as the paper: 18 consecutive annotated frames
 // (observe 10, predict 8), only agents present in all of them, every frame a
 // possible start; a per-scene temporal split 60/10/30 in which no window
-// crosses a boundary.
+// crosses a boundary. The same code makes Social GAN's sequences for the
+// leave-one-scene-out protocol (LooWindowOptions in trainer/loo.h: 8 + 12
+// frames, at least 2 agents, splits by file).
 #ifndef DCM_TRAINER_WINDOWS_H_
 #define DCM_TRAINER_WINDOWS_H_
 
@@ -20,6 +22,9 @@ struct WindowOptions {
   int obs_len = 10;
   // Predicted steps (the paper's P).
   int pred_len = 8;
+  // A window with fewer agents present throughout is dropped. 1 = the
+  // paper's rule; 2 = Social GAN's (min_ped = 1: "more than 1 pedestrian").
+  int min_agents = 1;
 
   int seq_len() const { return obs_len + pred_len; }
 };
@@ -32,8 +37,8 @@ struct AgentWindow {
 };
 
 // A window of seq_len frames starting at `start_frame`, with every agent that
-// is present in all of them (at least one). The agents of a window are
-// predicted together (social pooling sees them all).
+// is present in all of them (at least WindowOptions::min_agents). The agents of
+// a window are predicted together (social pooling sees them all).
 struct Window {
   int64_t start_frame = 0;
   // Index of start_frame in SceneData::frames.
@@ -43,13 +48,12 @@ struct Window {
 
 // Returns every window of `scene`: for each annotated frame f, the frames
 // f, f + step, ..., f + (seq_len - 1) * step, with the agents present at all
-// of them; frames with no such agent give no window.
+// of them; frames with fewer than min_agents such agents give no window.
 std::vector<Window> MakeWindows(const SceneData& scene,
                                 const WindowOptions& options);
 
-enum class Split { kTrain = 0, kVal = 1, kTest = 2 };
-inline constexpr int kNumSplits = 3;
-// Returns "train", "val" or "test".
+// (Split and kNumSplits are in trainer/dataset.h.) Returns "train", "val" or
+// "test".
 const char* SplitName(Split split);
 
 struct SplitOptions {
@@ -71,7 +75,10 @@ struct SplitOptions {
 // A scene's windows assigned to the temporal splits. Split s covers the
 // annotated frames with index in [first_index[s], end_index[s]); a window
 // belongs to a split only if all its frames lie inside; windows that cross a
-// boundary are counted in `crossing` and used nowhere.
+// boundary are counted in `crossing` and used nowhere. A scene read from
+// several files (SceneData::segments) is split by file instead: a window
+// belongs to the split of the file that holds all its frames, and
+// [first_index, end_index) spans that split's files.
 struct SplitWindows {
   std::array<std::vector<Window>, kNumSplits> windows;
   std::array<int, kNumSplits> first_index = {0, 0, 0};
@@ -88,7 +95,9 @@ struct SplitWindows {
 };
 
 // Splits `windows` (from MakeWindows on `scene`) on time. The boundaries are
-// floor(train * N) and floor((train + val) * N) for N annotated frames.
+// floor(train * N) and floor((train + val) * N) for N annotated frames. For a
+// scene with segments the fractions are unused and each window goes to its
+// file's split.
 SplitWindows SplitByTime(const SceneData& scene, std::vector<Window> windows,
                          const SplitOptions& options,
                          const WindowOptions& window_options);
