@@ -436,10 +436,13 @@ int RunCli(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   app.add_option("--tls-server-name", g.tls_server_name,
                  "Name expected in the server certificate (default: host)");
-  app.add_option("--deadline-ms", g.deadline_ms,
-                 "Deadline of each call, retries included")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  CLI::Option* deadline_opt =
+      app.add_option("--deadline-ms", g.deadline_ms,
+                     absl::StrCat("Deadline of each call, retries included "
+                                  "(upload-scene: ",
+                                  kDefaultUploadDeadlineMs, " unless given)"))
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
   app.add_option("--retries", g.retries, "Retries on UNAVAILABLE")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
@@ -557,6 +560,10 @@ int RunCli(int argc, char** argv) {
   CLI::App* command = app.get_subcommands().front();
   const std::string name = command->get_name();
   if (name == "metrics") return RunMetrics(metrics_address);
+  // The server encodes the map before it answers: an upload has its own
+  // default deadline (server/README.md "Uploads").
+  if (name == "upload-scene" && deadline_opt->count() == 0)
+    g.deadline_ms = kDefaultUploadDeadlineMs;
   auto client = MakeClient(g);
   if (!client.ok()) return UsageError(name, client.status().message());
   Client& c = **client;

@@ -10,6 +10,12 @@
 
 namespace dcm::client {
 
+// `dcm upload-scene`'s deadline unless --deadline-ms is given (every other
+// command: 10 s). The server decodes, encodes and publishes the map before
+// it answers; this covers the largest image it accepts with a margin
+// (measurements in server/README.md "Uploads").
+inline constexpr int kDefaultUploadDeadlineMs = 120000;
+
 // Runs the command line; returns the exit code.
 int RunCli(int argc, char** argv);
 

@@ -27,7 +27,7 @@ add_library(dcm_server
 add_library(dcm::server ALIAS dcm_server)
 target_include_directories(dcm_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dcm_server PUBLIC
-  dcm_server_core dcm::proto dcm::serving dcm::predictor
+  dcm_server_core dcm::proto dcm::serving dcm_image_header dcm::predictor
   prometheus-cpp::core spdlog::spdlog
   gRPC::grpc++ gRPC::grpc++_reflection absl::status absl::statusor absl::strings
   absl::synchronization absl::time absl::random_random)

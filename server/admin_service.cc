@@ -1,13 +1,21 @@
 #include "server/admin_service.h"
 
+#include <chrono>
+#include <deque>
+#include <thread>
 #include <utility>
+#include <vector>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/status.h"
 #include "server/logging.h"
 #include "server/proto_convert.h"
 #include "server/status_util.h"
+#include "serving/image_header.h"
+#include "serving/scene_upload.h"
+#include "store/store.h"
 
 namespace dcm::server {
 namespace {
@@ -54,6 +62,33 @@ absl::Status ValidateHeader(const dcm::v1::SceneHeader& header,
   return absl::OkStatus();
 }
 
+// Bytes of the image after which its header is looked at while the
+// payload still arrives (a PNG's is in its first 33; a JPEG's frame header
+// usually within its first few KiB, after APPn segments of at most 64 KiB).
+constexpr size_t kImageProbeBytes = 64 << 10;
+
+// Refuses, before the rest of the payload arrives, an image whose first
+// bytes are neither PNG nor JPEG, or whose header is readable and says a
+// size PrepareUpload would refuse. Anything else (e.g. a JPEG frame header
+// further in) is left to PrepareUpload, which checks everything again.
+absl::Status CheckImageHeaderEarly(absl::string_view image) {
+  const absl::StatusOr<serving::ImageHeader> h = serving::ReadImageHeader(image);
+  if (!h.ok()) {
+    const bool png = absl::StartsWith(image, "\x89PNG");
+    const bool jpeg = absl::StartsWith(image, "\xff\xd8\xff");
+    if (png || jpeg) return absl::OkStatus();
+    return absl::InvalidArgumentError(
+        absl::StrCat("image: ", h.status().message()));
+  }
+  if (h->width > serving::kMaxUploadSide || h->height > serving::kMaxUploadSide ||
+      h->width < serving::kMinUploadSide || h->height < serving::kMinUploadSide) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "image: ", h->width, " x ", h->height, " px: each side must be in [",
+        serving::kMinUploadSide, ", ", serving::kMaxUploadSide, "]"));
+  }
+  return absl::OkStatus();
+}
+
 // One UploadScene call.
 class UploadReactor final
     : public grpc::ServerReadReactor<dcm::v1::UploadSceneChunk> {
@@ -61,6 +96,7 @@ class UploadReactor final
   UploadReactor(AdminServiceImpl* service, grpc::CallbackServerContext* context,
                 dcm::v1::UploadSceneResponse* response)
       : service_(service),
+        context_(context),
         response_(response),
         request_id_(RequestId("")),
         start_(absl::Now()) {
@@ -94,6 +130,15 @@ class UploadReactor final
         RETURN_IF_ERROR(ValidateHeader(
             chunk_.header(), service_->context()->max_upload_bytes));
         header_ = chunk_.header();
+        if (!service_->TryStartUpload()) {
+          const int limit = service_->context()->max_concurrent_uploads;
+          return absl::ResourceExhaustedError(absl::StrCat(
+              "header: ", limit, " scene upload", limit == 1 ? " is" : "s are",
+              " already in progress, the server's limit "
+              "(--max-concurrent-uploads ",
+              limit, "); retry later"));
+        }
+        holds_slot_ = true;
         upload_.image_bytes.reserve(header_.image_bytes());
         return absl::OkStatus();
       case dcm::v1::UploadSceneChunk::kImage:
@@ -114,6 +159,12 @@ class UploadReactor final
               image ? "image_bytes" : "labels_bytes", " = ", limit));
         }
         into.append(bytes);
+        if (image && !image_header_checked_ &&
+            (into.size() >= kImageProbeBytes ||
+             static_cast<int64_t>(into.size()) == limit)) {
+          image_header_checked_ = true;
+          return CheckImageHeaderEarly(into);
+        }
         return absl::OkStatus();
       }
       default:
@@ -147,6 +198,9 @@ class UploadReactor final
       upload_.world_from_pixel = m;
     }
     upload_.scale = header_.scale();
+    // The client may have given up while the chunks arrived (a cancelled
+    // read also ends in OnReadDone(false)).
+    if (absl::Status s = CallStatus(); !s.ok()) return End(s);
     switch (header_.label_format()) {
       case dcm::v1::SceneHeader::LABEL_FORMAT_PNG:
         upload_.label_format = serving::SceneUpload::LabelFormat::kPng;
@@ -158,7 +212,15 @@ class UploadReactor final
       default:
         upload_.label_format = serving::SceneUpload::LabelFormat::kNone;
     }
-    service_->RunBlocking([this] {
+    service_->RunUpload([this] {
+      // Queued behind other uploads: the call may be over by now.
+      if (absl::Status s = CallStatus(); !s.ok()) return End(s);
+      // Checked again just before the store commit, after the encode.
+      const store::ScopedCommitCheck before_commit([this] {
+        const auto& hook = service_->context()->upload_commit_hook_for_testing;
+        if (hook) hook(context_);
+        return CallStatus();
+      });
       absl::StatusOr<serving::UploadResult> result =
           service_->context()->manager->UploadScene(upload_);
       if (!result.ok()) return End(result.status());
@@ -171,7 +233,26 @@ class UploadReactor final
     });
   }
 
+  // CANCELLED / DEADLINE_EXCEEDED once the call is over, else OK.
+  absl::Status CallStatus() const {
+    if (std::chrono::system_clock::now() >= context_->deadline()) {
+      return absl::DeadlineExceededError(
+          "upload: the call's deadline passed before the commit; nothing was "
+          "published");
+    }
+    if (context_->IsCancelled()) {
+      return absl::CancelledError(
+          "upload: the call was cancelled before the commit; nothing was "
+          "published");
+    }
+    return absl::OkStatus();
+  }
+
   void End(const absl::Status& status) {
+    if (holds_slot_) {
+      holds_slot_ = false;
+      service_->EndUpload();
+    }
     const grpc::Status g = ToGrpcStatus(status);
     service_->RecordAndLog(
         "UploadScene", request_id_,
@@ -186,10 +267,14 @@ class UploadReactor final
 
 
   AdminServiceImpl* const service_;
+  grpc::CallbackServerContext* const context_;
   dcm::v1::UploadSceneResponse* const response_;
   const std::string request_id_;
   const absl::Time start_;
   int chunks_ = 0;
+  // Whether this call holds one of the service's upload slots.
+  bool holds_slot_ = false;
+  bool image_header_checked_ = false;
   dcm::v1::UploadSceneChunk chunk_;
   dcm::v1::SceneHeader header_;
   serving::SceneUpload upload_;
@@ -197,40 +282,81 @@ class UploadReactor final
 
 }  // namespace
 
-AdminServiceImpl::AdminServiceImpl(ServiceContext* context)
-    : context_(context), log_(Logger("admin")) {
-  worker_ = std::thread([this] { WorkerLoop(); });
-}
-
-AdminServiceImpl::~AdminServiceImpl() {
-  {
-    absl::MutexLock lock(&mu_);
-    stopping_ = true;
+// FIFO jobs on a fixed set of threads; the destructor runs what is queued,
+// then joins.
+class AdminServiceImpl::JobQueue {
+ public:
+  explicit JobQueue(int threads) {
+    for (int i = 0; i < threads; ++i)
+      threads_.emplace_back([this] { Loop(); });
   }
-  worker_.join();
-}
-
-void AdminServiceImpl::WorkerLoop() {
-  while (true) {
-    std::function<void()> job;
+  ~JobQueue() {
     {
       absl::MutexLock lock(&mu_);
-      mu_.Await(absl::Condition(
-          +[](AdminServiceImpl* s) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-            return s->stopping_ || !s->jobs_.empty();
-          },
-          this));
-      if (jobs_.empty()) return;  // stopping
-      job = std::move(jobs_.front());
-      jobs_.pop_front();
+      stopping_ = true;
     }
-    job();
+    for (std::thread& t : threads_) t.join();
   }
+  void Push(std::function<void()> job) ABSL_LOCKS_EXCLUDED(mu_) {
+    absl::MutexLock lock(&mu_);
+    jobs_.push_back(std::move(job));
+  }
+
+ private:
+  void Loop() ABSL_LOCKS_EXCLUDED(mu_) {
+    while (true) {
+      std::function<void()> job;
+      {
+        absl::MutexLock lock(&mu_);
+        mu_.Await(absl::Condition(
+            +[](JobQueue* q) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+              return q->stopping_ || !q->jobs_.empty();
+            },
+            this));
+        if (jobs_.empty()) return;  // stopping
+        job = std::move(jobs_.front());
+        jobs_.pop_front();
+      }
+      job();
+    }
+  }
+
+  absl::Mutex mu_;
+  std::deque<std::function<void()>> jobs_ ABSL_GUARDED_BY(mu_);
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::vector<std::thread> threads_;
+};
+
+AdminServiceImpl::AdminServiceImpl(ServiceContext* context)
+    : context_(context),
+      log_(Logger("admin")),
+      admin_jobs_(std::make_unique<JobQueue>(1)),
+      upload_jobs_(std::make_unique<JobQueue>(
+          std::max(1, context->max_concurrent_uploads))) {}
+
+AdminServiceImpl::~AdminServiceImpl() {
+  upload_jobs_.reset();
+  admin_jobs_.reset();
 }
 
 void AdminServiceImpl::RunBlocking(std::function<void()> job) {
+  admin_jobs_->Push(std::move(job));
+}
+
+void AdminServiceImpl::RunUpload(std::function<void()> job) {
+  upload_jobs_->Push(std::move(job));
+}
+
+bool AdminServiceImpl::TryStartUpload() {
   absl::MutexLock lock(&mu_);
-  jobs_.push_back(std::move(job));
+  if (uploads_in_progress_ >= context_->max_concurrent_uploads) return false;
+  ++uploads_in_progress_;
+  return true;
+}
+
+void AdminServiceImpl::EndUpload() {
+  absl::MutexLock lock(&mu_);
+  --uploads_in_progress_;
 }
 
 absl::Status AdminServiceImpl::Authorize(

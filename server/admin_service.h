@@ -2,14 +2,20 @@
 // the bearer token (when the server has one). UploadScene reads its chunks
 // in a reactor and checks the header and byte counts as they arrive; the
 // slow parts (UploadScene's encode + publish + load, Reload's scan) run on
-// the service's own worker thread, never on a gRPC thread. Thread-safe.
+// the service's own threads, never on a gRPC thread.
+//
+// Uploads are bounded: at most ServiceContext::max_concurrent_uploads calls
+// past their header at once (each holds its payload and then one encode);
+// one more is RESOURCE_EXHAUSTED at its header, naming the limit. An upload
+// whose call is cancelled or whose deadline passes publishes nothing: it is
+// checked before the encode starts and again just before the store commit
+// (store::ScopedCommitCheck); the encode itself is not interrupted.
+// Thread-safe.
 #ifndef DCM_SERVER_ADMIN_SERVICE_H_
 #define DCM_SERVER_ADMIN_SERVICE_H_
 
-#include <deque>
 #include <functional>
 #include <memory>
-#include <thread>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
@@ -54,8 +60,14 @@ class AdminServiceImpl final : public dcm::v1::SceneAdminService::CallbackServic
 
   // Checks the call's "authorization" metadata.
   absl::Status Authorize(const grpc::CallbackServerContext* context) const;
-  // Runs `job` on the worker thread (FIFO).
-  void RunBlocking(std::function<void()> job) ABSL_LOCKS_EXCLUDED(mu_);
+  // Runs `job` on the admin thread (FIFO; Reload).
+  void RunBlocking(std::function<void()> job);
+  // Runs `job` on one of the max_concurrent_uploads upload threads.
+  void RunUpload(std::function<void()> job);
+  // Takes one of the max_concurrent_uploads upload slots: false when all
+  // are taken. Every true is matched by one EndUpload().
+  bool TryStartUpload() ABSL_LOCKS_EXCLUDED(mu_);
+  void EndUpload() ABSL_LOCKS_EXCLUDED(mu_);
   // Records and logs a finished call, then finishes `reactor`.
   void Finish(grpc::ServerUnaryReactor* reactor, const char* method,
               const std::string& request_id, const std::string& what,
@@ -67,14 +79,16 @@ class AdminServiceImpl final : public dcm::v1::SceneAdminService::CallbackServic
   ServiceContext* context() const { return context_; }
 
  private:
-  void WorkerLoop();
+  class JobQueue;
 
   ServiceContext* const context_;
   const std::shared_ptr<spdlog::logger> log_;
   absl::Mutex mu_;
-  std::deque<std::function<void()>> jobs_ ABSL_GUARDED_BY(mu_);
-  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
-  std::thread worker_;
+  int uploads_in_progress_ ABSL_GUARDED_BY(mu_) = 0;
+  // Destroyed first (declared last): they finish their queued jobs, which
+  // may still call EndUpload().
+  std::unique_ptr<JobQueue> admin_jobs_;
+  std::unique_ptr<JobQueue> upload_jobs_;
 };
 
 }  // namespace dcm::server

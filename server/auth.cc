@@ -1,5 +1,8 @@
 #include "server/auth.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+
 #include <fstream>
 
 #include "absl/strings/ascii.h"
@@ -42,6 +45,27 @@ absl::Status TokenAuth::Check(const std::string_view* authorization) const {
                           token_))
     return absl::PermissionDeniedError("authorization: wrong admin token");
   return absl::OkStatus();
+}
+
+bool IsLoopbackAddress(std::string_view address) {
+  const absl::string_view a(address.data(), address.size());
+  if (absl::StartsWith(a, "unix:") || absl::StartsWith(a, "unix-abstract:"))
+    return true;
+  const size_t colon = a.rfind(':');
+  if (colon == absl::string_view::npos) return false;
+  absl::string_view host = a.substr(0, colon);
+  if (absl::EqualsIgnoreCase(host, "localhost")) return true;
+  const std::string h(host);
+  in_addr v4;
+  if (::inet_pton(AF_INET, h.c_str(), &v4) == 1)
+    return (ntohl(v4.s_addr) >> 24) == 127;
+  if (host.size() < 2 || host.front() != '[' || host.back() != ']')
+    return false;
+  const std::string inner(host.substr(1, host.size() - 2));
+  in6_addr v6;
+  if (::inet_pton(AF_INET6, inner.c_str(), &v6) != 1) return false;
+  if (IN6_IS_ADDR_LOOPBACK(&v6)) return true;
+  return IN6_IS_ADDR_V4MAPPED(&v6) && v6.s6_addr[12] == 127;
 }
 
 absl::StatusOr<std::string> ReadTokenFile(const std::string& path) {

@@ -35,6 +35,13 @@ absl::StatusOr<std::string> ReadTokenFile(const std::string& path);
 // Compares two strings in time depending only on their lengths.
 bool ConstantTimeEquals(std::string_view a, std::string_view b);
 
+// Returns whether the gRPC listening address `address` ("host:port") only
+// accepts connections from this host: an IPv4 address in 127.0.0.0/8,
+// "[::1]" (or an IPv4-mapped 127.x address), "localhost", or a "unix:" /
+// "unix-abstract:" socket. Everything else is false, also host names that
+// may resolve to loopback and the wildcards "0.0.0.0" / "[::]".
+bool IsLoopbackAddress(std::string_view address);
+
 }  // namespace dcm::server
 
 #endif  // DCM_SERVER_AUTH_H_

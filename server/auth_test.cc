@@ -35,6 +35,21 @@ TEST(AuthTest, ConstantTimeEquals) {
   EXPECT_TRUE(ConstantTimeEquals("", ""));
 }
 
+TEST(AuthTest, LoopbackAddresses) {
+  for (const char* a : {"127.0.0.1:50051", "127.0.0.1:0", "127.4.5.6:1",
+                        "localhost:50051", "LOCALHOST:1", "[::1]:50051",
+                        "[::ffff:127.0.0.1]:2", "unix:/run/dcm.sock",
+                        "unix-abstract:dcm"}) {
+    EXPECT_TRUE(IsLoopbackAddress(a)) << a;
+  }
+  for (const char* a : {"0.0.0.0:50051", "[::]:50051", "10.0.0.3:50051",
+                        "128.0.0.1:1", "[::2]:1", "[::ffff:10.0.0.1]:2",
+                        "dcm.example.com:50051", "localhost.evil.com:1",
+                        ":50051", "127.0.0.1", "", "[::1:1", "::1:50051"}) {
+    EXPECT_FALSE(IsLoopbackAddress(a)) << a;
+  }
+}
+
 TEST(AuthTest, TokenFile) {
   const std::string path = ::testing::TempDir() + "/dcm_token";
   std::ofstream(path) << "  tok-123 \nignored\n";

@@ -8,8 +8,10 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cstring>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 
@@ -30,6 +32,14 @@ void WriteAll(int fd, const std::string& data) {
 }
 
 }  // namespace
+
+bool IsMetricsRequest(absl::string_view head) {
+  const absl::string_view line = head.substr(0, head.find_first_of("\r\n"));
+  if (!absl::StartsWith(line, "GET ")) return false;
+  absl::string_view path = line.substr(4);
+  path = path.substr(0, path.find(' '));
+  return path == "/metrics" || absl::StartsWith(path, "/metrics?");
+}
 
 absl::StatusOr<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
     const std::string& address, std::function<std::string()> body) {
@@ -109,25 +119,25 @@ void MetricsHttpServer::Run() {
 }
 
 void MetricsHttpServer::Serve(int fd) {
-  // Read the request head (at most 8 KiB, 2 s).
+  // Read the request head: at most 8 KiB within 2 s in all. (The limit is
+  // on the whole head, not on each read: this thread serves one connection
+  // at a time, and a client trickling a byte a second held it for hours.)
   std::string request;
   char buffer[2048];
+  const auto until =
+      std::chrono::steady_clock::now() + std::chrono::milliseconds(2000);
   while (request.find("\r\n\r\n") == std::string::npos &&
          request.find("\n\n") == std::string::npos && request.size() < 8192) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        until - std::chrono::steady_clock::now());
+    if (left.count() <= 0) return;
     pollfd p{fd, POLLIN, 0};
-    if (::poll(&p, 1, 2000) <= 0) return;
+    if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) return;
     const ssize_t n = ::recv(fd, buffer, sizeof(buffer), 0);
     if (n <= 0) return;
     request.append(buffer, static_cast<size_t>(n));
   }
-  const std::string line = request.substr(0, request.find_first_of("\r\n"));
-  const bool get = line.rfind("GET ", 0) == 0;
-  const size_t path_end = line.find(' ', 4);
-  const std::string path =
-      get ? line.substr(4, path_end == std::string::npos ? std::string::npos
-                                                         : path_end - 4)
-          : "";
-  if (!get || (path != "/metrics" && path.rfind("/metrics?", 0) != 0)) {
+  if (!IsMetricsRequest(request)) {
     WriteAll(fd,
              "HTTP/1.0 404 Not Found\r\nContent-Type: text/plain\r\n"
              "Content-Length: 10\r\nConnection: close\r\n\r\nnot found\n");

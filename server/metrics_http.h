@@ -15,8 +15,16 @@
 #include <thread>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 
 namespace dcm::server {
+
+// Returns whether the HTTP request head `head` (what arrived of it, at most
+// 8 KiB) asks for the metrics: its request line, up to the first CR or LF,
+// is "GET /metrics" or "GET /metrics?<query>", then a space or the end.
+// Anything else (other methods, paths, "/metricsX", binary junk) is false.
+// Pure and total (fuzzed by fuzz/metrics_request_fuzzer.cc).
+bool IsMetricsRequest(absl::string_view head);
 
 class MetricsHttpServer {
  public:

@@ -7,7 +7,11 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <atomic>
+#include <thread>
+
 #include "absl/strings/match.h"
+#include "absl/time/clock.h"
 #include "server/metrics_http.h"
 
 namespace dcm::server {
@@ -94,6 +98,51 @@ std::string HttpGet(int port, const std::string& request) {
   while ((n = ::read(fd, buffer, sizeof(buffer))) > 0) out.append(buffer, n);
   ::close(fd);
   return out;
+}
+
+TEST(MetricsHttpServerTest, RequestLineMustBeGetOfMetrics) {
+  for (const char* yes :
+       {"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n", "GET /metrics\n\n",
+        "GET /metrics?name[]=up HTTP/1.0\r\n", "GET /metrics"}) {
+    EXPECT_TRUE(IsMetricsRequest(yes)) << yes;
+  }
+  for (const char* no :
+       {"", "GET", "GET ", "GET /", "GET /metricsX HTTP/1.1\r\n",
+        "get /metrics HTTP/1.1\r\n", "POST /metrics HTTP/1.1\r\n",
+        "GET  /metrics HTTP/1.1\r\n", "\r\nGET /metrics HTTP/1.1\r\n",
+        "GET /other /metrics\r\n", "GET /metric\r\n"}) {
+    EXPECT_FALSE(IsMetricsRequest(no)) << no;
+  }
+  EXPECT_FALSE(IsMetricsRequest(absl::string_view("GET /metrics\0x", 14)));
+}
+
+TEST(MetricsHttpServerTest, ATricklingClientDoesNotHoldTheEndpoint) {
+  auto http = MetricsHttpServer::Start("127.0.0.1:0", [] { return "up 1\n"; });
+  ASSERT_TRUE(http.ok()) << http.status();
+  // Client A sends its head a byte at a time, 0.2 s apart, for 6 s: each
+  // read arrives in time, the whole head does not (the limit is 2 s).
+  const int a = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>((*http)->port()));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(a, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  std::atomic<bool> b_done{false};
+  std::thread trickle([&] {
+    const std::string head = "GET /metrics HTTP/1.1\r\nX: yyyyyyyy\r\n\r\n";
+    for (size_t i = 0; i < 30 && !b_done.load(); ++i) {
+      if (::send(a, head.data() + i, 1, MSG_NOSIGNAL) != 1) break;
+      absl::SleepFor(absl::Milliseconds(200));
+    }
+  });
+  absl::SleepFor(absl::Milliseconds(100));
+  // Client B is served once A's 2 s are up, while A is still trickling.
+  const std::string b = HttpGet((*http)->port(), "GET /metrics HTTP/1.0\r\n\r\n");
+  const bool a_still_trickling = !b_done.exchange(true);
+  trickle.join();
+  ::close(a);
+  EXPECT_TRUE(absl::StrContains(b, "up 1")) << b;
+  EXPECT_TRUE(a_still_trickling);
 }
 
 TEST(MetricsHttpServerTest, ServesTheBodyAtMetricsOnly) {

@@ -16,6 +16,7 @@
 #include "common/file.h"
 #include "common/status.h"
 #include "server/admin_service.h"
+#include "server/auth.h"
 #include "server/health_service.h"
 #include "server/logging.h"
 #include "server/metrics.h"
@@ -117,9 +118,20 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Create(ServerOptions options) {
     return absl::InvalidArgumentError("store: required");
   if (options.max_upload_bytes < 1)
     return absl::InvalidArgumentError("max_upload_bytes: must be >= 1");
+  if (options.max_concurrent_uploads < 1)
+    return absl::InvalidArgumentError(
+        "--max-concurrent-uploads: must be >= 1");
   if (options.limits.max_agents < 1 || options.limits.max_samples < 1)
     return absl::InvalidArgumentError(
         "max_agents and max_samples: must be >= 1");
+  if (options.admin_token.empty() && !options.insecure_admin &&
+      !IsLoopbackAddress(options.address)) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "--address ", options.address,
+        " is not loopback and no admin token is set: anyone reaching it could "
+        "upload, pin, roll back and reload; give --admin-token-file (or "
+        "--insecure-admin to accept that)"));
+  }
   auto impl = std::make_unique<Impl>();
   Impl& s = *impl;
   s.options = options;
@@ -151,6 +163,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Create(ServerOptions options) {
   s.context.limits = options.limits;
   s.context.fallback = options.fallback;
   s.context.max_upload_bytes = options.max_upload_bytes;
+  s.context.max_concurrent_uploads = options.max_concurrent_uploads;
+  s.context.upload_commit_hook_for_testing =
+      options.upload_commit_hook_for_testing;
   s.context.auth = TokenAuth(options.admin_token);
   s.context.store_root = options.store_root;
   s.listener = std::make_unique<Listener>(s.metrics.get(), &s.context);
@@ -229,12 +244,10 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Create(ServerOptions options) {
   server->impl_->context.ready.store(true);
   health->SetServing("", true);
   health->SetServing(kPredictionServiceName, true);
-  const std::string host = HostOf(options.address);
-  if (options.admin_token.empty() && host != "127.0.0.1" &&
-      host != "localhost" && host != "[::1]") {
+  if (options.admin_token.empty() && !IsLoopbackAddress(options.address)) {
     server->impl_->log->warn(
         "admin calls (upload, pin, rollback, reload) are unauthenticated on "
-        "{}: set --admin-token-file",
+        "{} (--insecure-admin): set --admin-token-file",
         options.address);
   }
   server->impl_->log->info(

@@ -16,6 +16,7 @@
 #ifndef DCM_SERVER_SERVER_H_
 #define DCM_SERVER_SERVER_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -28,6 +29,7 @@
 #include "serving/model_manager.h"
 
 namespace grpc {
+class CallbackServerContext;
 class Server;
 }
 
@@ -47,11 +49,24 @@ struct ServerOptions {
   RequestLimits limits;
   // Largest UploadScene payload, image + labels. Default 64 MiB.
   int64_t max_upload_bytes = int64_t{64} << 20;
+  // UploadScene calls past their header at once; one more gets
+  // RESOURCE_EXHAUSTED naming the limit. Each holds its payload, then runs
+  // one encode (server/README.md "Uploads": ~0.7 GB above the idle server at
+  // the largest accepted image). >= 1.
+  int max_concurrent_uploads = 1;
+  // Testing only: called on the upload thread after the map is encoded, just
+  // before the store commit (which is then vetoed if the call is over).
+  std::function<void(grpc::CallbackServerContext*)>
+      upload_commit_hook_for_testing;
   // Answer unknown scenes with the map-free constant-velocity predictor
   // (fallback=true in the response) instead of NOT_FOUND.
   bool fallback = false;
   // Bearer token required by SceneAdminService; empty = no check.
   std::string admin_token;
+  // Allows an empty admin_token on an address that is not loopback
+  // (IsLoopbackAddress). Without it, Create refuses that combination:
+  // anyone who reaches the port could upload, pin, roll back and reload.
+  bool insecure_admin = false;
   // TLS: PEM files. Both cert and key, or neither (plaintext). With
   // tls_client_ca, clients must present a certificate signed by it (mTLS).
   std::string tls_cert_file;
@@ -66,8 +81,10 @@ struct ServerOptions {
 class Server {
  public:
   // Builds everything, binds, runs the first store scan and returns a
-  // serving server. INVALID_ARGUMENT for bad options, NOT_FOUND for a
-  // missing store, UNAVAILABLE when the address cannot be bound.
+  // serving server. INVALID_ARGUMENT for bad options, FAILED_PRECONDITION
+  // for an unauthenticated admin service beyond loopback (no admin_token,
+  // no insecure_admin), NOT_FOUND for a missing store, UNAVAILABLE when the
+  // address cannot be bound.
   static absl::StatusOr<std::unique_ptr<Server>> Create(ServerOptions options);
   ~Server();  // Shutdown()s
 

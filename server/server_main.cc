@@ -62,6 +62,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-upload-bytes", o.max_upload_bytes,
                  "Largest UploadScene payload (image + labels)")
       ->capture_default_str();
+  app.add_option("--max-concurrent-uploads", o.max_concurrent_uploads,
+                 "UploadScene calls at once (each encodes a map); one more "
+                 "gets RESOURCE_EXHAUSTED")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
   app.add_flag("--fallback", o.fallback,
                "Answer unknown scenes with constant velocity (fallback=true)");
   auto* token_opt = app.add_option(
@@ -71,6 +76,9 @@ int main(int argc, char** argv) {
   app.add_option("--admin-token-file", admin_token_file,
                  "File whose first line is the admin token")
       ->excludes(token_opt);
+  app.add_flag("--insecure-admin", o.insecure_admin,
+               "Allow SceneAdminService without a token on an address that "
+               "is not loopback (refused otherwise)");
   app.add_option("--tls-cert", o.tls_cert_file, "Server certificate (PEM)");
   app.add_option("--tls-key", o.tls_key_file, "Server private key (PEM)");
   app.add_option("--tls-client-ca", o.tls_client_ca_file,

@@ -16,6 +16,10 @@
 #include "server/validation.h"
 #include "serving/model_manager.h"
 
+namespace grpc {
+class CallbackServerContext;
+}
+
 namespace dcm::server {
 
 struct ServiceContext {
@@ -27,6 +31,11 @@ struct ServiceContext {
   bool fallback = false;
   // Largest UploadScene payload (image + labels bytes).
   int64_t max_upload_bytes = 64 << 20;
+  // UploadScene calls past their header at once (ServerOptions).
+  int max_concurrent_uploads = 1;
+  // ServerOptions::upload_commit_hook_for_testing.
+  std::function<void(grpc::CallbackServerContext*)>
+      upload_commit_hook_for_testing;
   TokenAuth auth{""};
   std::string store_root;
   absl::Time started = absl::Now();

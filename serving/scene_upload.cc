@@ -10,6 +10,7 @@
 #include "absl/strings/string_view.h"
 #include "common/homography.h"
 #include "maps/polygons.h"
+#include "serving/image_header.h"
 #include "store/manifest.h"
 
 namespace dcm::serving {
@@ -60,15 +61,28 @@ absl::StatusOr<PreparedUpload> PrepareUpload(const SceneUpload& upload) {
   if (upload.image_bytes.empty()) return Invalid("image", "empty");
   if (upload.image_bytes.size() > kMaxUploadBytes)
     return Invalid("image", absl::StrCat("larger than ", kMaxUploadBytes, " bytes"));
-  const cv::Mat bgr = Decode(upload.image_bytes, cv::IMREAD_COLOR);
-  if (bgr.empty() || bgr.type() != CV_8UC3)
-    return Invalid("image", "cannot decode (PNG or JPEG expected)");
-  if (bgr.rows > kMaxUploadSide || bgr.cols > kMaxUploadSide ||
-      bgr.rows < kMinUploadSide || bgr.cols < kMinUploadSide) {
-    return Invalid("image", absl::StrCat(bgr.cols, " x ", bgr.rows,
+  // The header first: nothing is decoded (or allocated for pixels) for an
+  // image of another type or beyond the size limits.
+  const absl::StatusOr<ImageHeader> header = ReadImageHeader(upload.image_bytes);
+  if (!header.ok()) return Invalid("image", header.status().message());
+  if (header->width > kMaxUploadSide || header->height > kMaxUploadSide ||
+      header->width < kMinUploadSide || header->height < kMinUploadSide) {
+    return Invalid("image", absl::StrCat(header->width, " x ", header->height,
                                          " px: each side must be in [",
                                          kMinUploadSide, ", ", kMaxUploadSide,
                                          "]"));
+  }
+  const cv::Mat bgr = Decode(upload.image_bytes, cv::IMREAD_COLOR);
+  if (bgr.empty() || bgr.type() != CV_8UC3)
+    return Invalid("image", "cannot decode (PNG or JPEG expected)");
+  // A JPEG's EXIF orientation may swap the sides.
+  const bool same = bgr.cols == header->width && bgr.rows == header->height;
+  const bool swapped = header->format == ImageFormat::kJpeg &&
+                       bgr.cols == header->height && bgr.rows == header->width;
+  if (!same && !swapped) {
+    return Invalid("image", absl::StrCat("decoded as ", bgr.cols, " x ",
+                                         bgr.rows, " px, its header says ",
+                                         header->width, " x ", header->height));
   }
   out.height = bgr.rows;
   out.width = bgr.cols;
@@ -116,6 +130,15 @@ absl::StatusOr<PreparedUpload> PrepareUpload(const SceneUpload& upload) {
       break;
     case SceneUpload::LabelFormat::kPng: {
       if (!IsPng(upload.label_bytes)) return Invalid("labels", "not a PNG");
+      const absl::StatusOr<ImageHeader> lh = ReadImageHeader(upload.label_bytes);
+      if (!lh.ok()) return Invalid("labels", lh.status().message());
+      if (lh->png_color_type != 0)
+        return Invalid("labels", "expected a single-channel PNG");
+      if (lh->height != out.height || lh->width != out.width) {
+        return Invalid("labels", absl::StrCat("image is ", lh->width, " x ",
+                                              lh->height, ", the scene ",
+                                              out.width, " x ", out.height));
+      }
       const cv::Mat labels = Decode(upload.label_bytes, cv::IMREAD_UNCHANGED);
       if (labels.empty()) return Invalid("labels", "cannot decode the PNG");
       if (labels.channels() != 1)

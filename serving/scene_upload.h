@@ -17,8 +17,11 @@
 namespace dcm::serving {
 
 // Largest accepted image side and encoded size; smallest side (MapEncoder_R
-// has stride 32).
-inline constexpr int kMaxUploadSide = 4096;
+// has stride 32). 2048: measured with the paper-size model on this 2-core
+// machine, busy, an upload of 2048 x 2048 takes ~44 s and ~1 GB peak
+// resident, 4096 x 4096 about four times both (server/README.md "Uploads");
+// the dcm CLI's upload deadline (client/commands.h) covers 2048 with room.
+inline constexpr int kMaxUploadSide = 2048;
 inline constexpr int kMinUploadSide = 32;
 inline constexpr size_t kMaxUploadBytes = 64u << 20;
 
@@ -37,12 +40,14 @@ struct PreparedUpload {
   std::string labels_bytes;
 };
 
-// Checks and decodes `upload`: a valid store scene name; the image decodes
-// (PNG or JPEG), is at most kMaxUploadSide and at least kMinUploadSide a
-// side; world_from_pixel has 9 finite values and is invertible; scale is
+// Checks and decodes `upload`: a valid store scene name; the image is a PNG
+// or JPEG whose header (serving/image_header.h, read before any pixel is
+// decoded) says at most kMaxUploadSide and at least kMinUploadSide a side,
+// and it decodes to that size; world_from_pixel has 9 finite values and is invertible; scale is
 // finite and >= 0, and > 0 without a homography; a PNG label image has the
 // image's size and one channel; a polygon file parses (docs/labels.md) and
-// its image_size is the image's.
+// its image_size is the image's. A PNG label image's header is checked
+// (grey, the image's size) before it is decoded.
 absl::StatusOr<PreparedUpload> PrepareUpload(const SceneUpload& upload);
 
 // Pixels per metre of `world_from_pixel` at pixel (x, y): 1 / the mean

@@ -30,10 +30,11 @@ endforeach()
 # published models. One executable for every torch-linking server test; only
 # server_fixture.cc includes torch.
 dcm_add_test(NAME server_e2e_test
-  SOURCES server/server_e2e_test.cc server/server_fixture.cc
+  SOURCES server/server_e2e_test.cc server/upload_limits_e2e_test.cc
+          server/server_fixture.cc
   DEPS dcm::server dcm::serving dcm::trainer dcm::store dcm::opencv
        dcm::server_process nlohmann_json::nlohmann_json)
-add_dependencies(server_e2e_test dcm-server)
+add_dependencies(server_e2e_test dcm-server dcm)
 
 # dcm-test-publish: publishes an untrained model into a store in the
 # trainer's layout (no training run), for the client end-to-end tests.
