@@ -10,6 +10,15 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(DCM_BUILD_TESTS "Build the unit and end-to-end tests" ON)
+# libFuzzer targets of the input parsers (fuzz/, scripts/fuzz): clang only,
+# and then nothing else is built. The normal build leaves it OFF.
+option(DCM_FUZZ "Build only the libFuzzer targets (clang)" OFF)
+if(DCM_FUZZ)
+  set(DCM_BUILD_TESTS OFF CACHE BOOL "" FORCE)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined
+                      -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # Every binary lands in build/bin/.
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
@@ -25,6 +34,14 @@ endif()
 # The real ETH/UCY data root used by the data tests; absent -> those tests skip.
 set(DCM_ETHUCY_ROOT "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data/ethucy"
     CACHE PATH "Root of the real ETH/UCY data (tests skip when absent)")
+
+if(DCM_FUZZ)
+  add_subdirectory(common)
+  add_subdirectory(store)
+  add_subdirectory(maps)
+  add_subdirectory(fuzz)
+  return()
+endif()
 
 add_subdirectory(common)
 add_subdirectory(store)
