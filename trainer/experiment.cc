@@ -281,8 +281,9 @@ absl::Status RunExperiment(const ExperimentOptions& options) {
     const std::string root = options.out_dir + "/synth";
     ASSIGN_OR_RETURN(const synth::Scene scene, synth::Generate(synth));
     RETURN_IF_ERROR(synth::WriteScene(scene, root));
-    learned.scenes = {
-        .data_root = root, .scene_file = root + "/scenes.json", .only = {}};
+    learned.scenes = SceneSelection{};
+    learned.scenes.data_root = root;
+    learned.scenes.scene_file = root + "/scenes.json";
     if (!options.quick_keeps_learned) {
       learned.train.epochs = 3;
       learned.resnet_base_width = 16;

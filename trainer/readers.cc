@@ -191,8 +191,9 @@ absl::StatusOr<VspFile> ReadVsp(const std::string& path) {
     if (k == 0)
       return reader.Error(
           absl::StrCat("spline ", s + 1, " has no control points"));
+    // Grown as points are read, never reserved from the declared count: a
+    // file may declare billions it does not hold (found by the fuzzer).
     std::vector<VspFile::ControlPoint> spline;
-    spline.reserve(k);
     for (int64_t i = 0; i < k; ++i) {
       ASSIGN_OR_RETURN(const std::vector<double> v,
                        NumbersLine(reader, 4, "control point: x y frame gaze"));

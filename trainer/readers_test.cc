@@ -172,5 +172,16 @@ TEST_F(ReadersTest, VspRefusesMalformedFilesWithLineNumbers) {
       << short_point.status();
 }
 
+// The fuzzer's finding (fuzz/corpus/ucy_vsp_fuzzer/huge_control_point_count):
+// a 26-byte file declaring 6,666,666,666 control points used to reserve
+// 213 GB up front; it is an ordinary truncated file.
+TEST_F(ReadersTest, VspDeclaringBillionsOfPointsIsATruncatedFile) {
+  auto huge = ReadVsp(WriteTemp(dir_, "h.vsp", "666666666 - Nmi\n6666666666"));
+  ASSERT_FALSE(huge.ok());
+  EXPECT_NE(huge.status().message().find("h.vsp:2: unexpected end of file"),
+            std::string::npos)
+      << huge.status();
+}
+
 }  // namespace
 }  // namespace dcm::trainer
