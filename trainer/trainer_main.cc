@@ -87,21 +87,6 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--resnet-width", o->resnet_base_width,
                   "MapEncoder_R stem width (64 = ResNet18)");
   cmd->add_option("--best-k", o->best_k, "Variety loss samples (1 = plain L2)");
-  cmd->add_option("--aux-patches", o->aux_patches_per_scene,
-                  "Auxiliary-loss patches per scene and step");
-  cmd->add_option("--residual-decoder", o->residual_decoder,
-                  "1: decoder steps change the previous displacement and start "
-                  "at constant velocity (default); 0: SGAN's absolute steps")
-      ->check(CLI::Range(0, 1));
-  cmd->add_option("--patch-jitter", o->patch_jitter_px,
-                  "Training only: std (pixels) of the noise added to the "
-                  "positions where the generator reads map patches (default: "
-                  "the model's)");
-  cmd->add_option("--val-samples", t.val_samples,
-                  "Noise draws per validation window (validation errors are "
-                  "the mean single-sample errors over them)")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
   cmd->add_option("--variety-per-agent", o->variety_per_agent,
                   "1: the variety loss keeps each agent's best sample; 0: "
                   "each window's (Social GAN's rule, default)")
@@ -121,6 +106,25 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
                   "global: one z per window (default); per-agent: one per "
                   "agent")
       ->check(CLI::IsMember({"global", "per-agent"}));
+  cmd->add_option("--aux-patches", o->aux_patches_per_scene,
+                  "Auxiliary-loss patches per scene and step");
+  cmd->add_option("--residual-decoder", o->residual_decoder,
+                  "1: decoder steps change the previous displacement and start "
+                  "at constant velocity (default); 0: SGAN's absolute steps")
+      ->check(CLI::Range(0, 1));
+  cmd->add_option("--patch-jitter", o->patch_jitter_px,
+                  "Training only: std (pixels) of the noise added to the "
+                  "positions where the generator reads map patches (default: "
+                  "the model's)");
+  cmd->add_option("--val-samples", t.val_samples,
+                  "Noise draws per validation window (validation errors are "
+                  "the mean single-sample errors over them)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--select-best-of", t.select_best_of,
+                  "Select the model (and stop early) by the validation "
+                  "best-of-K ADE with this K (0 = the single-sample ADE; "
+                  "default: best-k for a variety-trained model, else 0)");
   cmd->add_option("--map-init-std", o->map_init_std,
                   "Std of the maps' Gaussian initialisation (default: the "
                   "model's)");
@@ -136,10 +140,6 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
                   "Spacing (pixels) of the patch's samples: s > 1 reads the "
                   "same patch-size x patch-size samples over a window s times "
                   "as wide (default: the model's, 1, the paper's)")
-  cmd->add_option("--select-best-of", t.select_best_of,
-                  "Select the model (and stop early) by the validation "
-                  "best-of-K ADE with this K (0 = the single-sample ADE; "
-                  "default: best-k for a variety-trained model, else 0)");
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--decoder-map-read", o->decoder_map_read,
                 "The decoder also reads the map at each predicted position, "
