@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "common/status.h"
 #include "predictor/model_config.h"
 #include "store/store.h"
 #include "synth/synth.h"
@@ -58,6 +59,24 @@ class TrainTest : public ::testing::Test {
     options.out_dir = *dir_ + "/" + name;
     options.run_name = name;
     return options;
+  }
+
+  static const Window& FirstTestWindow() {
+    return training_->front().windows[2].front();
+  }
+
+  // Loads the model in `model_dir` with noise seed `seed` and predicts
+  // `samples` samples for every agent of FirstTestWindow().
+  static absl::StatusOr<std::vector<std::vector<predictor::Trajectory>>>
+  PredictFirstTestWindow(const std::string& model_dir, uint64_t seed,
+                         int samples) {
+    ASSIGN_OR_RETURN(auto model,
+                     LoadLearnedPredictor(model_dir, "model", 1, seed));
+    std::vector<std::vector<Point2>> observed;
+    for (const AgentWindow& agent : FirstTestWindow().agents) {
+      observed.emplace_back(agent.pixel.begin(), agent.pixel.begin() + 10);
+    }
+    return model->Predict(*scene_, observed, 8, samples);
   }
 
   static std::string* dir_;
@@ -181,17 +200,9 @@ TEST_F(TrainTest, PatienceStopsAfterEpochsWithoutImprovement) {
 TEST_F(TrainTest, SavedModelPredictsLikeItsValidationAndPublishes) {
   auto result = Train(*training_, SmallRun("saved", 1));
   ASSERT_TRUE(result.ok()) << result.status();
-  auto a = LoadLearnedPredictor(result->best_dir, "ours", 1, 3);
-  auto b = LoadLearnedPredictor(result->best_dir, "ours", 1, 3);
-  ASSERT_TRUE(a.ok()) << a.status();
-  ASSERT_TRUE(b.ok()) << b.status();
-  const Window& w = training_->front().windows[2].front();
-  std::vector<std::vector<Point2>> observed;
-  for (const AgentWindow& agent : w.agents) {
-    observed.emplace_back(agent.pixel.begin(), agent.pixel.begin() + 10);
-  }
-  auto pa = (*a)->Predict(*scene_, observed, 8, 3);
-  auto pb = (*b)->Predict(*scene_, observed, 8, 3);
+  const Window& w = FirstTestWindow();
+  auto pa = PredictFirstTestWindow(result->best_dir, 3, 3);
+  auto pb = PredictFirstTestWindow(result->best_dir, 3, 3);
   ASSERT_TRUE(pa.ok()) << pa.status();
   ASSERT_TRUE(pb.ok());
   ASSERT_EQ(pa->size(), 3u);
@@ -249,17 +260,9 @@ TEST_F(TrainTest, VarietyTwinSelectsOnBestOfKAndSamplesSpreadAroundTheMode) {
   EXPECT_EQ(result->best_epoch, best_epoch);
   EXPECT_DOUBLE_EQ(result->best_val_min_ade, best);
 
-  auto a = LoadLearnedPredictor(result->best_dir, "v", 1, 3);
-  auto b = LoadLearnedPredictor(result->best_dir, "v", 1, 4);
-  ASSERT_TRUE(a.ok()) << a.status();
-  ASSERT_TRUE(b.ok()) << b.status();
-  const Window& w = training_->front().windows[2].front();
-  std::vector<std::vector<Point2>> observed;
-  for (const AgentWindow& agent : w.agents) {
-    observed.emplace_back(agent.pixel.begin(), agent.pixel.begin() + 10);
-  }
-  auto pa = (*a)->Predict(*scene_, observed, 8, 6);
-  auto pb = (*b)->Predict(*scene_, observed, 8, 6);
+  const Window& w = FirstTestWindow();
+  auto pa = PredictFirstTestWindow(result->best_dir, 3, 6);
+  auto pb = PredictFirstTestWindow(result->best_dir, 4, 6);
   ASSERT_TRUE(pa.ok()) << pa.status();
   ASSERT_TRUE(pb.ok()) << pb.status();
   ASSERT_EQ(pa->size(), 6u);
