@@ -109,6 +109,8 @@ class ModelManager::Impl {
 
   // Serialises scans, pins and the load step of uploads.
   absl::Mutex scan_mu_;
+  // Keeps the listener's notices in scan order (ReleaseScanAndDeliver).
+  absl::Mutex deliver_mu_ ABSL_ACQUIRED_AFTER(scan_mu_);
   // Guards the state below; held only to read or swap entries and pointers.
   mutable absl::Mutex mu_;
   std::map<int64_t, WeightsEntry> weights_ ABSL_GUARDED_BY(mu_);
@@ -125,12 +127,23 @@ class ModelManager::Impl {
 
   ReloadReport Reload() ABSL_LOCKS_EXCLUDED(scan_mu_, mu_) {
     Notices notices;
-    {
-      absl::MutexLock scan(&scan_mu_);
-      ScanLocked(&notices);
-    }
-    Deliver(notices);
+    scan_mu_.Lock();
+    ScanLocked(&notices);
+    ReleaseScanAndDeliver(notices);
     return ReloadReport{notices.events};
+  }
+
+  // Releases scan_mu_ and tells the listener what the scan found. deliver_mu_
+  // is taken before scan_mu_ is released, so a caller whose scan came after
+  // another's returns only once the other's notices are out: when an upload
+  // (or a pin) returns, the health of the scene it changed is already set,
+  // even if the store watcher's scan loaded the version first.
+  void ReleaseScanAndDeliver(const Notices& notices)
+      ABSL_UNLOCK_FUNCTION(scan_mu_) ABSL_LOCKS_EXCLUDED(deliver_mu_) {
+    deliver_mu_.Lock();
+    scan_mu_.Unlock();
+    Deliver(notices);
+    deliver_mu_.Unlock();
   }
 
   void Deliver(const Notices& n) {
@@ -574,29 +587,31 @@ absl::StatusOr<SceneState> ModelManager::Pin(const std::string& scene,
                                              int64_t map_version) {
   Impl::Notices notices;
   absl::StatusOr<SceneState> result;
+  absl::Status refused;
+  impl_->scan_mu_.Lock();
   {
-    absl::MutexLock scan(&impl_->scan_mu_);
-    {
-      absl::MutexLock l(&impl_->mu_);
-      auto it = impl_->scenes_.find(scene);
-      if (it == impl_->scenes_.end())
-        return absl::NotFoundError(absl::StrCat("unknown scene '", scene, "'"));
-      SceneEntry& s = it->second;
-      if (map_version != 0) {
-        auto m = s.maps.find(map_version);
-        if (m == s.maps.end() || !m->second.servable) {
-          return absl::NotFoundError(
-              absl::StrCat("scene '", scene, "' map v", map_version,
-                           " is not loaded; loaded: ", LoadedList(s)));
-        }
+    absl::MutexLock l(&impl_->mu_);
+    auto it = impl_->scenes_.find(scene);
+    if (it == impl_->scenes_.end()) {
+      refused = absl::NotFoundError(absl::StrCat("unknown scene '", scene, "'"));
+    } else if (map_version != 0) {
+      auto m = it->second.maps.find(map_version);
+      if (m == it->second.maps.end() || !m->second.servable) {
+        refused = absl::NotFoundError(
+            absl::StrCat("scene '", scene, "' map v", map_version,
+                         " is not loaded; loaded: ", LoadedList(it->second)));
       }
-      s.pinned = map_version;
     }
+    if (refused.ok()) it->second.pinned = map_version;
+  }
+  if (refused.ok()) {
     impl_->ScanLocked(&notices);  // reselects (and unloads what the pin freed)
     absl::MutexLock l(&impl_->mu_);
     result = impl_->StateOf(scene, impl_->scenes_[scene]);
+  } else {
+    result = refused;
   }
-  impl_->Deliver(notices);
+  impl_->ReleaseScanAndDeliver(notices);
   return result;
 }
 

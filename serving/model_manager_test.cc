@@ -5,6 +5,7 @@
 #include <sys/stat.h>
 #include <torch/torch.h>
 
+#include <atomic>
 #include <chrono>
 #include <fstream>
 #include <opencv2/core.hpp>
@@ -12,6 +13,8 @@
 #include <thread>
 
 #include "absl/strings/match.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
 #include "gtest/gtest.h"
 #include "serving/engine.h"
 #include "serving/test_util.h"
@@ -534,6 +537,62 @@ TEST_F(ModelManagerTest, InotifyPicksUpANewVersionWithoutReload) {
   EXPECT_EQ(listener.events.size(), 6u);
   ASSERT_FALSE(listener.states.empty());
   EXPECT_TRUE(listener.states[0].second);
+}
+
+// Holds the first scene notice until released.
+class HoldingListener : public ManagerListener {
+ public:
+  void OnReload(const ReloadEvent&) override {}
+  void OnSceneState(const std::string&, bool) override {
+    absl::MutexLock l(&mu);
+    entered = true;
+    mu.Await(absl::Condition(&released));
+    delivered = true;
+  }
+  absl::Mutex mu;
+  bool entered ABSL_GUARDED_BY(mu) = false;
+  bool released ABSL_GUARDED_BY(mu) = false;
+  bool delivered ABSL_GUARDED_BY(mu) = false;
+};
+
+// An upload's Reload can find its version already loaded by the watcher's
+// scan, whose notices (the scene's health) are still on their way: the call
+// must not return before them, or a client told "uploaded" reads the scene's
+// health as unknown (ServerE2ETest.UploadedSceneIsPredictableAtOnce failed so
+// under load).
+TEST_F(ModelManagerTest, AReloadReturnsOnlyAfterAnEarlierScansNoticesAreOut) {
+  auto m = ModelManager::Create({.store_root = root_,
+                                 .use_inotify = false,
+                                 .poll_interval = absl::ZeroDuration()});
+  ASSERT_TRUE(m.ok()) << m.status();
+  HoldingListener listener;
+  (*m)->SetListener(&listener);
+  ASSERT_TRUE((*m)->Start().ok());
+  PublishAll(Model(1));
+  std::thread first([&] { (*m)->Reload(); });
+  {
+    absl::MutexLock l(&listener.mu);
+    listener.mu.Await(absl::Condition(&listener.entered));
+  }
+  std::atomic<bool> second_returned{false};
+  bool delivered_before_second_returned = false;
+  std::thread second([&] {
+    (*m)->Reload();
+    absl::MutexLock l(&listener.mu);
+    delivered_before_second_returned = listener.delivered;
+    second_returned = true;
+  });
+  absl::SleepFor(absl::Milliseconds(200));
+  EXPECT_FALSE(second_returned.load())
+      << "returned while the first scan's notice was held";
+  {
+    absl::MutexLock l(&listener.mu);
+    listener.released = true;
+  }
+  first.join();
+  second.join();
+  EXPECT_TRUE(delivered_before_second_returned);
+  EXPECT_TRUE((*m)->Acquire("alpha").ok());
 }
 
 }  // namespace
