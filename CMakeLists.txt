@@ -9,6 +9,15 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
 
+# RelWithDebInfo with line tables only (-g1, after CMake's -g): full -g made
+# the torch sources ~40% slower to compile (sgan.cc: 55 s user vs 32 s) and
+# their objects 4x larger, for variable locations nobody reads in an
+# optimised build; stack traces and profiles keep file and line.
+option(DCM_LINE_TABLES_ONLY "RelWithDebInfo: -g1 instead of full -g" ON)
+if(DCM_LINE_TABLES_ONLY)
+  add_compile_options($<$<CONFIG:RelWithDebInfo>:-g1>)
+endif()
+
 option(DCM_BUILD_TESTS "Build the unit and end-to-end tests" ON)
 # libFuzzer targets of the input parsers (fuzz/, scripts/fuzz): clang only,
 # and then nothing else is built. The normal build leaves it OFF.
@@ -20,6 +29,11 @@ if(DCM_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Binaries record only the shared libraries they use (as Ubuntu's toolchain
+# does by default): a test of the readers then does not load LibTorch, whose
+# start costs ~0.5 s per process, and ctest starts one process per test case.
+add_link_options(LINKER:--as-needed)
+
 # Every binary lands in build/bin/.
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
@@ -27,8 +41,19 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(DcmDependencies)
 include(DcmHelpers)
 
+if(NOT DCM_FUZZ AND DCM_TORCH_PCH)
+  add_library(dcm_torch_pch STATIC cmake/torch_pch.cc)
+  target_link_libraries(dcm_torch_pch PRIVATE ${TORCH_LIBRARIES})
+  # Some torch targets compile with -pthread (gRPC's), and GCC rejects a
+  # header precompiled with other macros (_REENTRANT): all of them get it.
+  target_compile_options(dcm_torch_pch PRIVATE -pthread)
+  target_precompile_headers(dcm_torch_pch PRIVATE <torch/torch.h>)
+endif()
+
 if(DCM_BUILD_TESTS)
   enable_testing()
+  add_library(dcm_gtest_main STATIC tests/testing/gtest_main.cc)
+  target_link_libraries(dcm_gtest_main PUBLIC GTest::gtest)
 endif()
 
 # The real ETH/UCY data root used by the data tests; absent -> those tests skip.

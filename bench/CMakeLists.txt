@@ -23,9 +23,10 @@ add_library(dcm_bench
 )
 add_library(dcm::bench ALIAS dcm_bench)
 target_include_directories(dcm_bench PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(dcm_bench PUBLIC dcm::trainer dcm::predictor dcm::serving dcm::client
+target_link_libraries(dcm_bench PUBLIC dcm::trainer dcm::model dcm::serving dcm::client
   dcm::proto dcm::server_process gRPC::grpc++ nlohmann_json::nlohmann_json absl::str_format)
 dcm_target_warnings(dcm_bench)
+dcm_torch_sources(dcm_bench model_bench.cc predict_bench.cc publish_random.cc)
 
 add_executable(dcm-bench bench_main.cc)
 target_link_libraries(dcm-bench PRIVATE dcm::bench CLI11::CLI11)

@@ -1,6 +1,8 @@
-# predictor: trajectory predictors and their evaluation metrics, and the
-# Deep Context Maps model (LibTorch; docs/model.md). The torch code is kept in
-# a few .cc files (each costs ~15 s and ~1.4 GB to compile).
+# predictor: trajectory predictors and their evaluation metrics (dcm_predictor,
+# no LibTorch), and the Deep Context Maps model (dcm_model, LibTorch;
+# docs/model.md). LibTorch's CMake config links it --no-as-needed, so a binary
+# linking dcm_model loads it (~0.5 s per process start) even when it calls
+# none of it: the baselines' and metrics' users link dcm_predictor alone.
 add_library(dcm_predictor
   constant_velocity.cc
   kalman.cc
@@ -8,18 +10,28 @@ add_library(dcm_predictor
   metrics.cc
   sample_metrics.cc
   model_config.cc
+)
+add_library(dcm::predictor ALIAS dcm_predictor)
+target_include_directories(dcm_predictor PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dcm_predictor PUBLIC
+  dcm::common absl::status absl::statusor absl::span absl::strings absl::str_format Eigen3::Eigen
+  nlohmann_json::nlohmann_json)
+dcm_target_warnings(dcm_predictor)
+
+# The torch code is kept in these few files (each costs ~20 s to compile even
+# with the precompiled <torch/torch.h>).
+add_library(dcm_model
   context_maps.cc
   sgan.cc
   map_auxiliary.cc
   losses.cc
   deep_context_model.cc
 )
-add_library(dcm::predictor ALIAS dcm_predictor)
-target_include_directories(dcm_predictor PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(dcm_predictor PUBLIC
-  dcm::common absl::status absl::statusor absl::span absl::strings absl::str_format Eigen3::Eigen
-  nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
-dcm_target_warnings(dcm_predictor)
+add_library(dcm::model ALIAS dcm_model)
+target_link_libraries(dcm_model PUBLIC dcm::predictor ${TORCH_LIBRARIES})
+dcm_target_warnings(dcm_model)
+dcm_torch_sources(dcm_model
+  context_maps.cc sgan.cc map_auxiliary.cc losses.cc deep_context_model.cc)
 
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME predictor_test
@@ -27,7 +39,8 @@ if(DCM_BUILD_TESTS)
             sample_metrics_test.cc
     DEPS dcm::predictor)
   # All LibTorch tests in one executable (each torch process costs ~0.5 s).
-  dcm_add_test(NAME predictor_model_test
+  dcm_add_test(NAME predictor_model_test PER_SUITE
     SOURCES model_config_test.cc model_test.cc model_training_test.cc
-    DEPS dcm::predictor)
+    DEPS dcm::model)
+  dcm_torch_sources(predictor_model_test model_test.cc model_training_test.cc)
 endif()

@@ -17,10 +17,11 @@ target_link_libraries(dcm_image_header PUBLIC absl::status absl::statusor absl::
 dcm_target_warnings(dcm_image_header)
 target_include_directories(dcm_serving PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dcm_serving
-  PUBLIC dcm::common dcm::predictor dcm::store absl::status absl::statusor absl::span
+  PUBLIC dcm::common dcm::model dcm::store absl::status absl::statusor absl::span
          absl::time absl::synchronization nlohmann_json::nlohmann_json
   PRIVATE dcm_image_header dcm::maps dcm::opencv absl::strings absl::cord spdlog::spdlog Threads::Threads)
 dcm_target_warnings(dcm_serving)
+dcm_torch_sources(dcm_serving engine.cc)
 
 if(DCM_BUILD_TESTS)
   # No LibTorch: OpenCV only encodes the test images.
@@ -29,7 +30,8 @@ if(DCM_BUILD_TESTS)
     DEPS dcm_image_header dcm::opencv)
   # Every serving test links LibTorch: one executable (each torch process
   # costs ~0.5 s to start). dcm::trainer publishes the test checkpoints.
-  dcm_add_test(NAME serving_test
+  dcm_add_test(NAME serving_test PER_SUITE
     SOURCES engine_test.cc fallback_test.cc model_manager_test.cc
     DEPS dcm::serving dcm::trainer dcm::maps dcm::opencv)
+  dcm_torch_sources(serving_test engine_test.cc model_manager_test.cc)
 endif()

@@ -1,6 +1,6 @@
 # End-to-end tests: the real data (skipped when ../shared/data/ethucy is
 # absent) and the dcm-train binary driven as a user would.
-dcm_add_test(NAME real_data_test
+dcm_add_test(NAME real_data_test PER_SUITE
   SOURCES real_data_test.cc
   DEPS dcm::trainer dcm::opencv)
 
@@ -12,7 +12,8 @@ add_dependencies(dcm_train_cli_test dcm-train dcm-bench)
 # Data-parallel training: 2 ranks of dcm-train on 127.0.0.1 against 1 process.
 dcm_add_test(NAME distributed_train_test
   SOURCES distributed_train_test.cc
-  DEPS dcm::predictor nlohmann_json::nlohmann_json)
+  DEPS dcm::model nlohmann_json::nlohmann_json)
+dcm_torch_sources(distributed_train_test distributed_train_test.cc)
 add_dependencies(distributed_train_test dcm-train)
 
 # deploy/ checked without a Docker engine or a cluster (issue #5): YAML,
@@ -29,11 +30,12 @@ endforeach()
 # dcm-server end to end (issue #4): real gRPC on 127.0.0.1, real stores, tiny
 # published models. One executable for every torch-linking server test; only
 # server_fixture.cc includes torch.
-dcm_add_test(NAME server_e2e_test
+dcm_add_test(NAME server_e2e_test PER_SUITE
   SOURCES server/server_e2e_test.cc server/upload_limits_e2e_test.cc
           server/server_fixture.cc
   DEPS dcm::server dcm::serving dcm::trainer dcm::store dcm::opencv
        dcm::server_process nlohmann_json::nlohmann_json)
+dcm_torch_sources(server_e2e_test server/server_fixture.cc)
 add_dependencies(server_e2e_test dcm-server dcm)
 
 # dcm-test-publish: publishes an untrained model into a store in the

@@ -30,9 +30,10 @@ add_library(dcm_trainer
 )
 add_library(dcm::trainer ALIAS dcm_trainer)
 target_include_directories(dcm_trainer PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(dcm_trainer PUBLIC dcm::common dcm::maps dcm::predictor dcm::store dcm::synth dcm::opencv nlohmann_json::nlohmann_json
+target_link_libraries(dcm_trainer PUBLIC dcm::common dcm::maps dcm::model dcm::store dcm::synth dcm::opencv nlohmann_json::nlohmann_json
   absl::str_format spdlog::spdlog)
 dcm_target_warnings(dcm_trainer)
+dcm_torch_sources(dcm_trainer train.cc distributed_sync.cc)
 
 # Data-parallel training: c10d's ProcessGroupGloo and TCPStore live in
 # libtorch_cpu (Torch's targets already define USE_C10D_GLOO); their headers
@@ -57,13 +58,13 @@ add_executable(dcm-train trainer_main.cc)
 target_link_libraries(dcm-train PRIVATE dcm::trainer CLI11::CLI11)
 
 if(DCM_BUILD_TESTS)
-  dcm_add_test(NAME trainer_test
+  dcm_add_test(NAME trainer_test PER_SUITE
     SOURCES distributed_test.cc loo_test.cc plots_test.cc publish_test.cc readers_test.cc
             scene_spec_test.cc windows_test.cc
     DEPS dcm::trainer)
   # The LibTorch training tests, in one executable (each torch process costs
   # ~0.5 s to start).
-  dcm_add_test(NAME trainer_model_test
+  dcm_add_test(NAME trainer_model_test PER_SUITE
     SOURCES train_test.cc maps_benefit_test.cc
     DEPS dcm::trainer)
 endif()

@@ -94,10 +94,11 @@ TEST(DistributedTest, SpawnedRanksRunTheCommandWithoutSpawnAndRank) {
 }
 
 TEST(DistributedTest, SpawnReportsTheFailedRank) {
-  // /proc/self/exe is this test binary: ranks running no test succeed, a
-  // rank running a failing test fails.
-  const absl::Status status =
-      SpawnLocalRanks(2, {"--gtest_filter=NoSuchTest"}, "");
+  // /proc/self/exe is this test binary: ranks running a passing test
+  // succeed, a rank running a failing test fails.
+  const absl::Status status = SpawnLocalRanks(
+      2, {"--gtest_filter=DistributedTest.SpawnedRanksRunTheCommandWithoutSpawnAndRank"},
+      "");
   EXPECT_TRUE(status.ok()) << status;
   const absl::Status failed =
       SpawnLocalRanks(1, {"--gtest_filter=DistributedTest.AlwaysFailsIfRun"},
