@@ -23,6 +23,17 @@ std::chrono::system_clock::time_point ToChrono(absl::Time t) {
   return absl::ToChronoTime(t);
 }
 
+// Names the call's scene in the x-dcm-scene header, which a router in front
+// of scene shards matches (deploy/README.md "Scene-sharded serving"). A name
+// that is not a legal header value is left out: the server rejects it anyway.
+void AddSceneMetadata(::grpc::ClientContext* context, const std::string& scene) {
+  if (scene.empty()) return;
+  for (const char c : scene) {
+    if (c < 0x20 || c > 0x7e) return;
+  }
+  context->AddMetadata("x-dcm-scene", scene);
+}
+
 absl::StatusOr<std::shared_ptr<::grpc::ChannelCredentials>> MakeCredentials(
     const TlsOptions& tls) {
   if (!tls.enabled && tls.root_ca_file.empty() && tls.cert_file.empty() &&
@@ -180,6 +191,7 @@ absl::StatusOr<v1::PredictResponse> Client::Predict(
   v1::PredictResponse response;
   RETURN_IF_ERROR(Call(false, [&](::grpc::ClientContext* context) {
     response.Clear();
+    AddSceneMetadata(context, request.scene());
     return prediction_->Predict(context, request, &response);
   }));
   return response;
@@ -236,6 +248,7 @@ absl::StatusOr<v1::UploadSceneResponse> Client::UploadSceneBytes(
   v1::UploadSceneResponse response;
   RETURN_IF_ERROR(Call(true, [&](::grpc::ClientContext* context) {
     response.Clear();
+    AddSceneMetadata(context, header.scene());
     auto writer = admin_->UploadScene(context, &response);
     v1::UploadSceneChunk chunk;
     *chunk.mutable_header() = header;

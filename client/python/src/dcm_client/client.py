@@ -155,7 +155,8 @@ class Client:
             agent = request.agents.add(id=agent_id)
             for x, y in observed.tolist():
                 agent.observed.add(x=x, y=y)
-        response = self._unary(self._prediction.Predict, request, timeout, "Predict", ids=ids)
+        response = self._unary(self._prediction.Predict, request, timeout, "Predict", ids=ids,
+                               scene=scene)
         return _prediction(response, request.num_samples or 1)
 
     def stream(self, scene: str, steps: Iterable[Union[Mapping[Any, Any], np.ndarray]],
@@ -294,7 +295,7 @@ class Client:
                 yield dcm_pb2.UploadSceneChunk(labels=label_bytes[i:i + UPLOAD_CHUNK_BYTES])
 
         r = self._unary(self._admin.UploadScene, None, timeout, "UploadScene", admin=True,
-                        request_iterator=chunks)
+                        request_iterator=chunks, scene=scene)
         return UploadResult(scene=r.scene, map_version=r.map_version,
                             weights_version=r.weights_version, height=r.height, width=r.width)
 
@@ -378,11 +379,19 @@ class Client:
 
     def _unary(self, method: Callable[..., Any], request: Any, timeout: Optional[float],
                name: str, *, admin: bool = False, ids: Optional[Sequence[str]] = None,
-               request_iterator: Optional[Callable[[], Iterator[Any]]] = None) -> Any:
-        """Calls a unary (or client-streaming) method and converts its errors."""
-        kwargs = {"timeout": self.timeout if timeout is None else timeout}
-        if admin and self._admin_metadata:
-            kwargs["metadata"] = self._admin_metadata
+               request_iterator: Optional[Callable[[], Iterator[Any]]] = None,
+               scene: Optional[str] = None) -> Any:
+        """Calls a unary (or client-streaming) method and converts its errors.
+
+        A call about one scene names it in the x-dcm-scene header, which a
+        router in front of scene shards matches (deploy/README.md).
+        """
+        kwargs: dict = {"timeout": self.timeout if timeout is None else timeout}
+        metadata = tuple(self._admin_metadata) if admin else ()
+        if scene and scene.isascii() and scene.isprintable():
+            metadata += (("x-dcm-scene", scene),)
+        if metadata:
+            kwargs["metadata"] = metadata
         try:
             if request_iterator is not None:
                 return method(request_iterator(), **kwargs)
