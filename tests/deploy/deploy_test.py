@@ -14,6 +14,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 
 import yaml
@@ -30,55 +31,10 @@ def read(path):
         return f.read()
 
 
-def load_all(path):
-    with open(path) as f:
-        return [d for d in yaml.safe_load_all(f) if d is not None]
-
-
-def json_patch(doc, ops):
-    """Applies RFC 6902 add / replace / remove operations to `doc` in place."""
-    for op in ops:
-        *parents, last = [p.replace("~1", "/").replace("~0", "~")
-                          for p in op["path"].lstrip("/").split("/")]
-        node = doc
-        for p in parents:
-            node = node[int(p)] if isinstance(node, list) else node[p]
-        if isinstance(node, list):
-            i = len(node) if last == "-" else int(last)
-            if op["op"] == "add":
-                node.insert(i, op["value"])
-            elif op["op"] == "replace":
-                node[i] = op["value"]
-            else:
-                del node[i]
-        elif op["op"] == "remove":
-            del node[last]
-        else:
-            if op["op"] == "replace" and last not in node:
-                raise KeyError(f'replace of missing {op["path"]}')
-            node[last] = op["value"]
-
-
-def kustomize_docs(directory):
-    """The documents a kustomization directory builds (resources, recursively,
-    then its JSON 6902 `patches` by kind and name)."""
-    k = load_all(os.path.join(directory, "kustomization.yaml"))[0]
-    docs = []
-    for r in k.get("resources", []):
-        p = os.path.normpath(os.path.join(directory, r))
-        docs += kustomize_docs(p) if os.path.isdir(p) else load_all(p)
-    for g in k.get("configMapGenerator", []):
-        docs.append({"kind": "ConfigMap", "metadata": {"name": g["name"]},
-                     "data": {os.path.basename(f): read(os.path.join(directory, f))
-                              for f in g.get("files", [])}})
-    for patch in k.get("patches", []):
-        target = patch["target"]
-        matched = [d for d in docs if d["kind"] == target["kind"]
-                   and d["metadata"]["name"] == target["name"]]
-        assert matched, f"{directory}: patch target {target} matches nothing"
-        for d in matched:
-            json_patch(d, yaml.safe_load(patch["patch"]))
-    return docs
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "deploy", "tools"))
+# What kustomize builds, for the subset deploy/k8s uses (resources,
+# configMapGenerator, JSON 6902 patches).
+from kube_local import kustomize as kustomize_docs, load_all  # noqa: E402
 
 
 def container_env(docs, container):
@@ -130,7 +86,7 @@ class YamlTest(unittest.TestCase):
 
 
 class KubernetesTest(unittest.TestCase):
-    LAYOUTS = ("single", "sharded", "tls")
+    LAYOUTS = ("single", "sharded", "sharded/envoy", "tls")
 
     def docs(self, layout):
         return kustomize_docs(deploy("k8s", layout))
@@ -297,9 +253,6 @@ class KubernetesTest(unittest.TestCase):
             self.assertEqual(len(list(yaml.safe_load_all(r.stdout))), len(self.docs(layout)))
 
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "deploy", "tools"))
-
-
 class ShardRoutingTest(unittest.TestCase):
     # The golden values of common/shard_test.cc (counts 1, 2, 3, 4, 8, 16):
     # the Python router tool must agree with dcm::ShardOf.
@@ -316,7 +269,7 @@ class ShardRoutingTest(unittest.TestCase):
 
     def test_envoy_routes_send_each_scene_to_its_shard(self):
         import shard_of
-        cfg = load_all(deploy("k8s", "sharded", "envoy-config.yaml"))[0]
+        cfg = load_all(deploy("k8s", "sharded", "envoy", "envoy-config.yaml"))[0]
         hcm = cfg["static_resources"]["listeners"][0]["filter_chains"][0]["filters"][0]["typed_config"]
         routes = hcm["route_config"]["virtual_hosts"][0]["routes"]
         clusters = {c["name"]: c for c in cfg["static_resources"]["clusters"]}
@@ -337,8 +290,79 @@ class ShardRoutingTest(unittest.TestCase):
             listed += scenes
         self.assertEqual(len(listed), len(set(listed)))
         self.assertEqual(routes[-1]["match"], {"prefix": "/"})
-        # The committed routes are what the tool generates for these scenes.
-        self.assertIn(shard_of.envoy_routes(listed, n), read(deploy("k8s", "sharded", "envoy-config.yaml")))
+        # The committed routes are what the tool generates for these scenes,
+        # which are the scenes of the HAProxy table (one table, two routers).
+        self.assertIn(shard_of.envoy_routes(listed, n),
+                      read(deploy("k8s", "sharded", "envoy", "envoy-config.yaml")))
+        self.assertEqual(sorted(listed), sorted(self.haproxy_table()))
+
+    def haproxy_table(self):
+        lines = [line.split() for line in read(deploy("k8s", "sharded", "scenes.map")).splitlines()
+                 if line.strip() and not line.startswith("#")]
+        self.assertTrue(all(len(f) == 2 for f in lines), lines)
+        return dict(lines)
+
+    def test_haproxy_table_sends_each_scene_to_its_shard(self):
+        import shard_of
+        table = self.haproxy_table()
+        cfg = read(deploy("k8s", "sharded", "haproxy.cfg"))
+        backends = re.findall(r"^backend (\S+)$", cfg, re.M)
+        n = len(backends)
+        self.assertEqual(backends, [f"dcm-shard-{i}" for i in range(n)])
+        self.assertEqual(n, len(KubernetesTest().servers("sharded")))
+        for scene, backend in table.items():
+            self.assertEqual(backend, f"dcm-shard-{shard_of.shard_of(scene, n)}", scene)
+        # The header picks the backend through the table, shard 0 otherwise.
+        self.assertIn("use_backend %[req.hdr(x-dcm-scene),map(/etc/dcm-router/scenes.map,"
+                      "dcm-shard-0)]", cfg)
+        self.assertIn("default_backend dcm-shard-0", cfg)
+        self.assertEqual(read(deploy("k8s", "sharded", "scenes.map")).rstrip("\n"),
+                         shard_of.haproxy_map(list(table), n))
+        # router.yaml gives each backend its shard's Service and mounts the table.
+        docs = kustomize_docs(deploy("k8s", "sharded"))
+        router = next(d for d in docs if d["kind"] == "Deployment"
+                      and d["metadata"]["name"] == "dcm-router")
+        env = container_env(docs, pod_spec(router)["containers"][0])
+        for i in range(n):
+            self.assertEqual(env[f"DCM_SHARD_{i}_ADDRESS"], f"dcm-server-shard-{i}:50051")
+        cm = next(d for d in docs if d["kind"] == "ConfigMap" and d["metadata"]["name"] == "dcm-router")
+        self.assertEqual(sorted(cm["data"]), ["haproxy.cfg", "scenes.map"])
+
+    def test_haproxy_starts_under_a_1024_open_files_limit(self):
+        # deploy/podman/containers.conf (and many hosts) give containers
+        # nofile=1024: a fixed maxconn that needs more files stops HAProxy
+        # at start ("Cannot raise FD limit").
+        haproxy = "/usr/sbin/haproxy"
+        if not os.access(haproxy, os.X_OK):
+            self.skipTest("haproxy not installed")
+        import socket
+        with tempfile.TemporaryDirectory() as d:
+            cfg = read(deploy("k8s", "sharded", "haproxy.cfg")).replace("/etc/dcm-router/", d + "/")
+            with open(os.path.join(d, "haproxy.cfg"), "w") as f:
+                f.write(cfg)
+            shutil.copy(deploy("k8s", "sharded", "scenes.map"), d)
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                port = s.getsockname()[1]
+            env = dict(os.environ, DCM_ROUTER_ADDRESS=f"127.0.0.1:{port}",
+                       **{f"DCM_SHARD_{i}_ADDRESS": "127.0.0.1:1" for i in range(3)})
+            p = subprocess.Popen(["prlimit", "--nofile=1024:1024", haproxy, "-db", "-f",
+                                  os.path.join(d, "haproxy.cfg")], env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            try:
+                deadline = time.monotonic() + 20
+                while True:
+                    if p.poll() is not None:
+                        self.fail("haproxy exited %d: %s" % (p.returncode, p.stdout.read()))
+                    try:
+                        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                        break
+                    except OSError:
+                        self.assertLess(time.monotonic(), deadline, "haproxy does not listen")
+                        time.sleep(0.2)
+            finally:
+                p.kill()
+                p.wait()
 
 
 class PrometheusTest(unittest.TestCase):
@@ -401,7 +425,11 @@ class DockerTest(unittest.TestCase):
     def test_dockerfile_shape(self):
         text = self.dockerfile()
         stages = re.findall(r"^FROM (\S+) AS (\S+)", text, re.M)
-        self.assertEqual(stages, [("debian:12", "build"), ("debian:12", "runtime")])
+        self.assertEqual(stages, [("debian:12", "build"), ("debian:12", "prebuilt"),
+                                  ("${DCM_BINARIES}", "binaries"), ("debian:12", "runtime")])
+        # The binaries come from the build stage unless DCM_BINARIES=prebuilt.
+        self.assertRegex(text, r"(?m)^ARG DCM_BINARIES=build$")
+        self.assertIn("COPY --from=binaries /opt/dcm/bin/ /usr/local/bin/", text)
         runtime = text.split("AS runtime", 1)[1]
         self.assertIn("EXPOSE 50051 9464", runtime)
         self.assertRegex(runtime, r"\nUSER 10001:10001\n")
@@ -411,7 +439,9 @@ class DockerTest(unittest.TestCase):
         # Every RUN calls a project script, and every COPY source exists.
         for cmd in re.findall(r"^RUN (.*)$", text, re.M):
             self.assertRegex(cmd, r"(scripts/setup|deploy/docker/[a-z-]+\.sh|/tmp/dcm-runtime/runtime-stage\.sh)")
-        for src in re.findall(r"^COPY (?!--from)(.*) \S+$", text, re.M):
+        prebuilt = text.split("AS prebuilt", 1)[1].split("\nFROM ", 1)[0]
+        self.assertIn("COPY .dcm-prebuilt/bin/ /opt/dcm/bin/", prebuilt)
+        for src in re.findall(r"^COPY (?!--from)(.*) \S+$", text.replace(prebuilt, ""), re.M):
             for s in src.split():
                 self.assertTrue(os.path.exists(os.path.join(SRC, s)), s)
 
