@@ -70,3 +70,14 @@ add_test(NAME deploy.GrafanaTest
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/grafana_test.py
           ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 set_tests_properties(deploy.GrafanaTest PROPERTIES TIMEOUT 300 LABELS deploy)
+
+# deploy/ on a real container engine (issue #19): deploy/k8s played with
+# podman kube play (single; 3 shards behind the HAProxy router) in images of
+# the built binaries, checked with the dcm CLI and the Python client. Skips
+# (77) when podman cannot run here. scripts/deploy-check runs all of deploy/.
+add_test(NAME deploy.PodmanTest
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/podman_test.py
+          ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+set_tests_properties(deploy.PodmanTest PROPERTIES
+  TIMEOUT 600 LABELS deploy SKIP_RETURN_CODE 77 RESOURCE_LOCK podman
+  FIXTURES_REQUIRED dcm_client_package)

@@ -634,7 +634,9 @@ class DockerTest(unittest.TestCase):
         tool = shutil.which("shellcheck")
         if not tool:
             self.skipTest("shellcheck not installed")
-        r = run([tool, "-S", "warning", *glob.glob(deploy("docker", "*.sh"))])
+        r = run([tool, "-S", "warning", *glob.glob(deploy("docker", "*.sh")),
+                 *glob.glob(deploy("podman", "*.sh")), *glob.glob(deploy("tools", "*.sh")),
+                 os.path.join(SRC, "scripts", "deploy-check")])
         self.assertEqual(r.returncode, 0, r.stdout)
 
 
