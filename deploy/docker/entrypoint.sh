@@ -4,6 +4,8 @@
 #   dcm-entrypoint [server] [FLAG...]   dcm-server with the flags from the
 #                                       environment (below), then FLAG...
 #   dcm-entrypoint train ARG...         dcm-train train --store $DCM_STORE ARG...
+#                                       (dcm-train runs as a child that gets
+#                                       the container's SIGTERM: run_child)
 #   dcm-entrypoint train-synth [ARG...] writes a seeded synthetic scene into a
 #                                       temporary directory and trains on it
 #                                       (a demo trainer job; ARG... goes to train)
@@ -37,6 +39,29 @@ run() {
     exit 0
   fi
   exec "$@"
+}
+
+# Runs the command as a child and passes SIGTERM (and SIGINT) on to it; exits with
+# its status. For programs that install no SIGTERM handler (dcm-train): as a
+# container's PID 1 they would ignore the engine's SIGTERM and be killed only
+# after the grace period.
+run_child() {
+  if [ "${DCM_ENTRYPOINT_DRY_RUN:-0}" = "1" ]; then
+    printf '%s\n' "$@"
+    exit 0
+  fi
+  "$@" &
+  local child=$! status=0
+  # SIGINT too goes on as SIGTERM: a background child ignores SIGINT.
+  trap 'kill -TERM "$child" 2>/dev/null' TERM INT
+  # wait returns early when a trapped signal arrives; wait again for the
+  # child's own exit status.
+  wait "$child" || status=$?
+  while kill -0 "$child" 2>/dev/null; do
+    status=0
+    wait "$child" || status=$?
+  done
+  exit "$status"
 }
 
 # Prints the --flag=value arguments of every DCM_FLAG_* variable, sorted by
@@ -82,14 +107,14 @@ case "$cmd" in
     run "$bindir/dcm-server" "--store=$store" "${flags[@]}" "$@"
     ;;
   train)
-    run "$bindir/dcm-train" train "--store=$store" "$@"
+    run_child "$bindir/dcm-train" train "--store=$store" "$@"
     ;;
   train-synth)
     work=$(mktemp -d "${TMPDIR:-/tmp}/dcm-synth.XXXXXX")
     if [ "${DCM_ENTRYPOINT_DRY_RUN:-0}" != "1" ]; then
       "$bindir/dcm-train" data synth --out "$work/data" --seed "${DCM_SYNTH_SEED:-1}"
     fi
-    run "$bindir/dcm-train" train --data-root "$work/data" \
+    run_child "$bindir/dcm-train" train --data-root "$work/data" \
       --scene-file "$work/data/scenes.json" --out "$work/run" "--store=$store" "$@"
     ;;
   health)
@@ -102,7 +127,10 @@ case "$cmd" in
     run "$bindir/dcm" "--address=$address" --deadline-ms=2000 --retries=0 "${extra[@]}" \
       health "${service[@]}"
     ;;
-  dcm | dcm-server | dcm-train | dcm-bench)
+  dcm-train)
+    run_child "$bindir/$cmd" "$@"
+    ;;
+  dcm | dcm-server | dcm-bench)
     run "$bindir/$cmd" "$@"
     ;;
   *)

@@ -496,6 +496,58 @@ class DockerTest(unittest.TestCase):
         self.assertEqual(r.stdout, "")
         self.assertEqual(r.stderr.strip(), "dcm-entrypoint: DCM_FLAG_ADMIN_TOKEN_FILE: cannot read /nonexistent/token")
 
+    def test_entrypoint_passes_sigterm_to_the_trainer(self):
+        # As a container's PID 1 a program without a SIGTERM handler ignores
+        # the engine's SIGTERM (found with podman: the trainer was killed
+        # after the grace period). The entrypoint runs dcm-train as a child
+        # and passes the signal on. PID 1 of a new PID namespace, as in a
+        # container.
+        if os.geteuid() != 0 or not shutil.which("unshare"):
+            self.skipTest("needs root and unshare for a PID namespace")
+        with tempfile.TemporaryDirectory() as bindir:
+            fake = os.path.join(bindir, "dcm-train")
+            with open(fake, "w") as f:
+                f.write("#!/bin/bash\nexec sleep 60\n")
+            os.chmod(fake, 0o755)
+            for args in (["train", "--data-root", "/data"], ["dcm-train", "train"]):
+                p = subprocess.Popen(["unshare", "--pid", "--fork", "--kill-child", "bash",
+                                      deploy("docker", "entrypoint.sh")] + args,
+                                     env=dict(os.environ, DCM_BIN_DIR=bindir))
+                try:
+                    # Until the fake trainer (sleep) runs: PID 1 itself or its child.
+                    deadline = time.monotonic() + 10
+                    while True:
+                        init = (self.children(p.pid) or [None])[0]
+                        if init and "sleep" in [self.comm(q) for q in [init] + self.children(init)]:
+                            break
+                        self.assertLess(time.monotonic(), deadline, "the trainer did not start")
+                        time.sleep(0.05)
+                    os.kill(init, 15)
+                    try:
+                        code = p.wait(timeout=10)
+                    except subprocess.TimeoutExpired:
+                        self.fail(f"entrypoint {args[0]}: SIGTERM to PID 1 ignored for 10 s")
+                    self.assertEqual(code, 128 + 15, args)
+                finally:
+                    p.kill()
+                    p.wait()
+
+    @staticmethod
+    def children(pid):
+        try:
+            with open(f"/proc/{pid}/task/{pid}/children") as f:
+                return [int(c) for c in f.read().split()]
+        except OSError:
+            return []
+
+    @staticmethod
+    def comm(pid):
+        try:
+            with open(f"/proc/{pid}/comm") as f:
+                return f.read().strip()
+        except OSError:
+            return ""
+
     def test_entrypoint_subcommands(self):
         self.assertEqual(self.entry().stdout.splitlines(), ["/opt/b/dcm-server", "--store=/store"])
         self.assertEqual(self.entry("train", "--data-root", "/d").stdout.splitlines(),
