@@ -8,7 +8,9 @@
 #                                       the container's SIGTERM: run_child)
 #   dcm-entrypoint train-synth [ARG...] writes a seeded synthetic scene into a
 #                                       temporary directory and trains on it
-#                                       (a demo trainer job; ARG... goes to train)
+#                                       (a demo trainer job; ARG... goes to train;
+#                                       DCM_SYNTH_SEED, DCM_SYNTH_FRAMES: the
+#                                       scene's seed (1) and frames (2000))
 #   dcm-entrypoint health [SERVICE]     one grpc.health.v1 Check against the
 #                                       local server (the HEALTHCHECK; SERVICE
 #                                       "" = overall, "scene/NAME" = one scene);
@@ -112,7 +114,8 @@ case "$cmd" in
   train-synth)
     work=$(mktemp -d "${TMPDIR:-/tmp}/dcm-synth.XXXXXX")
     if [ "${DCM_ENTRYPOINT_DRY_RUN:-0}" != "1" ]; then
-      "$bindir/dcm-train" data synth --out "$work/data" --seed "${DCM_SYNTH_SEED:-1}"
+      "$bindir/dcm-train" data synth --out "$work/data" --seed "${DCM_SYNTH_SEED:-1}" \
+        --frames "${DCM_SYNTH_FRAMES:-2000}"
     fi
     run_child "$bindir/dcm-train" train --data-root "$work/data" \
       --scene-file "$work/data/scenes.json" --out "$work/run" "--store=$store" "$@"

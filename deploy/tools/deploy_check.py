@@ -52,6 +52,9 @@ LABEL = "dcm.deploy-check"
 # Uploaded through the router in the sharded layout; with synth (the trained
 # or tiny model's scene, shard 2) they cover the 3 shards (shard_of.py).
 UPLOADED = ("eth", "gate", "univ", "zara1")
+# The trainer's demo scene (train-synth) made short, so that a training run
+# takes minutes on a small machine rather than tens of minutes.
+SYNTH_FRAMES = "DCM_SYNTH_FRAMES=400"
 
 
 class CheckFailed(Exception):
@@ -224,7 +227,8 @@ class Checker:
         self.volumes.append(vol)
         if self.a.model == "train":
             self.step(ph, "train-synth publishes into the store volume", podman, "run", "--rm",
-                      "--label", LABEL, "-v", vol + ":/store", self.a.dcm_image, "train-synth",
+                      "--label", LABEL, "-v", vol + ":/store", "-e", SYNTH_FRAMES,
+                      self.a.dcm_image, "train-synth",
                       "--epochs", "1", "--threads", "2", timeout=1800)
         else:
             self.publish_tiny(vol, ["synth"])
@@ -286,7 +290,8 @@ class Checker:
             "server": dict(host, image=self.a.dcm_image, environment={
                 "DCM_FLAG_ADDRESS": addr, "DCM_FLAG_METRICS_ADDRESS": metrics,
                 "DCM_HEALTH_ADDRESS": addr}),
-            "trainer": dict(host, image=self.a.dcm_image),
+            "trainer": dict(host, image=self.a.dcm_image,
+                            environment=dict([SYNTH_FRAMES.split("=")])),
             # podman-compose 1.0.3 appends an override's command to the base
             # one and replaces a volume by its target: add a flag, swap the file.
             "prometheus": dict(host, image=self.a.prometheus_image,
@@ -361,6 +366,11 @@ class Checker:
                 d["spec"]["template"]["metadata"].setdefault("labels", {})[LABEL] = "1"
         if not jobs:
             docs = [d for d in docs if d["kind"] != "Pod"]
+        for d in docs:
+            if d["kind"] == "Pod":
+                for c in d["spec"]["containers"]:
+                    name, value = SYNTH_FRAMES.split("=")
+                    c.setdefault("env", []).append({"name": name, "value": value})
         path = os.path.join(self.work, tag + ".yaml")
         with open(path, "w") as f:
             yaml.safe_dump_all(docs, f, sort_keys=False)

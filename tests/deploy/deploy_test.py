@@ -562,6 +562,24 @@ class DockerTest(unittest.TestCase):
         self.assertEqual(self.entry("dcm", "scenes").stdout.splitlines(), ["/opt/b/dcm", "scenes"])
         self.assertEqual(self.entry("sh", "-c", "x").stdout.splitlines(), ["sh", "-c", "x"])
 
+    def test_entrypoint_train_synth_scene_size_from_the_environment(self):
+        # train-synth makes its scene with `dcm-train data synth` first (not in
+        # dry-run mode): a stand-in dcm-train records both calls.
+        with tempfile.TemporaryDirectory() as bindir:
+            calls = os.path.join(bindir, "calls")
+            fake = os.path.join(bindir, "dcm-train")
+            with open(fake, "w") as f:
+                f.write(f'#!/bin/bash\necho "$*" >> {calls}\n')
+            os.chmod(fake, 0o755)
+            for env, frames in (({}, "2000"), ({"DCM_SYNTH_FRAMES": "400"}, "400")):
+                open(calls, "w").close()
+                r = run(["bash", deploy("docker", "entrypoint.sh"), "train-synth", "--epochs", "1"],
+                        env=dict(env, DCM_BIN_DIR=bindir, TMPDIR=bindir))
+                self.assertEqual(r.returncode, 0, r.stderr)
+                synth, train = read(calls).splitlines()
+                self.assertRegex(synth, rf"^data synth --out \S+/data --seed 1 --frames {frames}$")
+                self.assertRegex(train, r"^train --data-root \S+/data .*--epochs 1$")
+
     def test_entrypoint_health_probe_fails_when_nothing_listens(self):
         # The HEALTHCHECK command without the dry run, against nothing
         # listening: it must fail (exit non-zero) rather than report healthy.
