@@ -462,12 +462,15 @@ class Checker:
             expected = {i: [] for i in range(3)}
             expected[owner["synth"]] = ["synth"]
 
+            # Every shard loads the weights (an upload needs them to encode its
+            # map); each serves the published scenes it owns.
             def loaded(i):
-                names = sorted(s.name for s in Client(shard[i], timeout=5).status().scenes
-                               if s.state == "SERVING")
-                return names == expected[i] or None
+                st = Client(shard[i], timeout=5).status()
+                names = sorted(s.name for s in st.scenes if s.state == "SERVING")
+                return (names == expected[i] and any(v.loaded for v in st.weights_versions)
+                        or None)
             for i in range(3):
-                self.step(ph, "shard %d loads the publish: serves %s" % (i, expected[i]),
+                self.step(ph, "shard %d loads the weights, serves %s" % (i, expected[i]),
                           wait_for, "scenes of shard %d" % i, lambda i=i: loaded(i), 60)
             c = Client(router, token=open(self.token).read().strip(), timeout=60)
             for s in UPLOADED:
