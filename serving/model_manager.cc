@@ -659,20 +659,8 @@ absl::StatusOr<UploadResult> ModelManager::UploadScene(
                  .scale = prepared.scale,
                  .world_from_pixel = prepared.world_from_pixel};
   if (info.scale == 0) {
-    // Pixels per metre x metres per normalised unit of the trained scenes
-    // (their scale / their pixels per metre); 0.5 m without any.
-    double sum = 0;
-    int n = 0;
-    for (const SceneInfo& t : trained) {
-      if (!t.world_from_pixel) continue;
-      const double ppm =
-          PixelsPerMetre(*t.world_from_pixel, t.width / 2.0, t.height / 2.0);
-      if (std::isfinite(ppm) && ppm > 0) sum += t.scale / ppm, ++n;
-    }
-    const double metres_per_unit = n > 0 ? sum / n : 0.5;
-    info.scale = PixelsPerMetre(*info.world_from_pixel, info.width / 2.0,
-                                info.height / 2.0) *
-                 metres_per_unit;
+    info.scale = DerivedUploadScale(*info.world_from_pixel, info.height,
+                                    info.width, trained);
   }
   ASSIGN_OR_RETURN(auto writer,
                    impl_->store_->BeginVersion(Kind::kMap, upload.scene));

@@ -50,6 +50,22 @@ double PixelsPerMetre(const std::array<double, 9>& h, double x, double y) {
   return 2.0 / (dx + dy);
 }
 
+double DerivedUploadScale(const std::array<double, 9>& world_from_pixel,
+                          int64_t height, int64_t width,
+                          const std::vector<SceneInfo>& trained) {
+  double sum = 0;
+  int n = 0;
+  for (const SceneInfo& t : trained) {
+    if (!t.world_from_pixel) continue;
+    const double ppm =
+        PixelsPerMetre(*t.world_from_pixel, t.width / 2.0, t.height / 2.0);
+    if (std::isfinite(ppm) && ppm > 0) sum += t.scale / ppm, ++n;
+  }
+  const double metres_per_unit = n > 0 ? sum / n : 0.5;
+  return PixelsPerMetre(world_from_pixel, width / 2.0, height / 2.0) *
+         metres_per_unit;
+}
+
 absl::StatusOr<PreparedUpload> PrepareUpload(const SceneUpload& upload) {
   if (!store::IsValidSceneName(upload.scene)) {
     return Invalid("scene", absl::StrCat("'", upload.scene,

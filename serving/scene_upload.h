@@ -55,6 +55,16 @@ absl::StatusOr<PreparedUpload> PrepareUpload(const SceneUpload& upload);
 double PixelsPerMetre(const std::array<double, 9>& world_from_pixel, double x,
                       double y);
 
+// The scale (pixels per normalised unit) of an uploaded scene that gives
+// none: its pixels per metre at the image centre times the trained scenes'
+// mean metres per unit (each one's scale / its pixels per metre at its
+// centre; trained scenes without a homography are skipped); 0.5 m per unit
+// when none has one. ModelManager::UploadScene and the trainer's
+// leave-one-scene-out evaluation (trainer/uploaded_map.h) use it.
+double DerivedUploadScale(const std::array<double, 9>& world_from_pixel,
+                          int64_t height, int64_t width,
+                          const std::vector<SceneInfo>& trained);
+
 }  // namespace dcm::serving
 
 #endif  // DCM_SERVING_SCENE_UPLOAD_H_

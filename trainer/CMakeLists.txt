@@ -26,6 +26,7 @@ add_library(dcm_trainer
   summary.cc
   train.cc
   training_data.cc
+  uploaded_map.cc
   windows.cc
 )
 add_library(dcm::trainer ALIAS dcm_trainer)
@@ -38,7 +39,7 @@ dcm_target_warnings(dcm_trainer)
 # libtorch_cpu (Torch's targets already define USE_C10D_GLOO); their headers
 # need Gloo's (libgloo-dev). Only distributed_sync.cc includes them.
 find_package(Gloo REQUIRED)
-target_link_libraries(dcm_trainer PRIVATE gloo)
+target_link_libraries(dcm_trainer PRIVATE gloo dcm::serving)
 
 # The commit recorded in checkpoint manifests, found at every build
 # (cmake/SourceCommit.cmake): a configure-time value went stale with each
@@ -64,6 +65,6 @@ if(DCM_BUILD_TESTS)
   # The LibTorch training tests, in one executable (each torch process costs
   # ~0.5 s to start).
   dcm_add_test(NAME trainer_model_test
-    SOURCES train_test.cc maps_benefit_test.cc
-    DEPS dcm::trainer)
+    SOURCES train_test.cc maps_benefit_test.cc uploaded_map_test.cc
+    DEPS dcm::trainer dcm::serving dcm::store)
 endif()

@@ -18,6 +18,7 @@
 #include "trainer/evaluate.h"
 #include "trainer/loo.h"
 #include "trainer/loo_summary.h"
+#include "trainer/uploaded_map.h"
 #include "trainer/render_data.h"
 #include "trainer/summary.h"
 #include "trainer/train.h"
@@ -146,24 +147,13 @@ absl::Status RunEval(const EvalOptions& options) {
       model = PredictInMetres(std::move(model));
     models.push_back(std::move(model));
   }
-  for (const std::string& dir : options.checkpoints) {
-    std::filesystem::path path = std::filesystem::path(dir).lexically_normal();
-    if (!path.has_filename()) path = path.parent_path();
-    std::string name = path.filename() == "best"
-                           ? path.parent_path().filename().string()
-                           : path.filename().string();
-    if (options.zero_maps) name += "-zero-maps";
-    ASSIGN_OR_RETURN(
-        auto model, LoadLearnedPredictor(dir, name, /*threads=*/1, options.seed,
-                                         options.zero_maps));
-    models.push_back(std::move(model));
-  }
-  if (models.empty())
+  if (models.empty() && options.checkpoints.empty())
     return absl::InvalidArgumentError(
         "--model or --checkpoint: nothing to evaluate");
   std::vector<SceneData> scenes;
   EvaluateOptions eval;
-  if (options.scenes.protocol == "loo") {
+  const bool loo = options.scenes.protocol == "loo";
+  if (loo) {
     ASSIGN_OR_RETURN(
         scenes, LoadLooEvalScenes(LooSourceOf(options.scenes), split_kind));
     eval.windows = LooWindowOptions();
@@ -176,6 +166,25 @@ absl::Status RunEval(const EvalOptions& options) {
                        LoadScene(spec, options.scenes.data_root));
       scenes.push_back(std::move(scene));
     }
+  }
+  // The leave-one-scene-out test scenes are unseen: a checkpoint predicts
+  // them as uploads (trainer/uploaded_map.h).
+  const std::vector<SceneData> no_uploads;
+  const bool uploads = loo && split_kind == Split::kTest;
+  for (const std::string& dir : options.checkpoints) {
+    std::filesystem::path path = std::filesystem::path(dir).lexically_normal();
+    if (!path.has_filename()) path = path.parent_path();
+    std::string name = path.filename() == "best"
+                           ? path.parent_path().filename().string()
+                           : path.filename().string();
+    if (options.zero_maps) name += "-zero-maps";
+    ASSIGN_OR_RETURN(
+        auto model,
+        LoadPredictorWithUploads(dir, name, /*threads=*/1, options.seed,
+                                 options.zero_maps,
+                                 uploads ? scenes : no_uploads,
+                                 LooSourceOf(options.scenes).image_root));
+    models.push_back(std::move(model));
   }
   eval.split = split_kind;
   eval.num_samples = options.num_samples;

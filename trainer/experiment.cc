@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -15,9 +16,12 @@
 #include "synth/synth.h"
 #include "trainer/dataset.h"
 #include "trainer/evaluate.h"
+#include "trainer/loo.h"
+#include "trainer/loo_summary.h"
 #include "trainer/publish.h"
 #include "trainer/render_data.h"
 #include "trainer/training_data.h"
+#include "trainer/uploaded_map.h"
 
 namespace dcm::trainer {
 namespace {
@@ -31,55 +35,97 @@ struct LoadedScenes {
   // The data root the scenes were loaded from (their label masks, for the
   // evaluation's non-walkable shares).
   std::string data_root;
+  WindowOptions windows;
+  // The leave-one-scene-out protocol: the test scene, never trained on; its
+  // windows are all test windows and it is predicted as an uploaded scene.
+  // Empty for the paper protocol (the scenes' own test splits).
+  std::vector<SceneData> unseen;
 };
 
-// The scenes of `options.scenes`, split as `options.disjoint_splits` says.
+// Prepares `scene` for training and adds it to `loaded`; `files` are its
+// annotation files (digested for the manifest).
+absl::Status AddTrainingScene(SceneData scene,
+                              const std::vector<std::string>& files,
+                              const PrepareOptions& prepare,
+                              LoadedScenes& loaded, std::string& digests) {
+  const bool disjoint_splits = prepare.splits.disjoint_agents;
+  ASSIGN_OR_RETURN(SceneTrainingData training,
+                   PrepareScene(scene, loaded.data_root, prepare));
+  nlohmann::json sha = nlohmann::json::array();
+  for (const std::string& file : files) {
+    ASSIGN_OR_RETURN(const store::FileDigest digest, store::Sha256File(file));
+    digests += digest.sha256;
+    sha.push_back(digest.sha256);
+  }
+  loaded.data["scenes"].push_back(
+      {{"name", scene.spec.name},
+       {"annotations", scene.spec.annotations},
+       {"sha256", files.size() == 1 ? sha[0] : sha},
+       {"scale_px", training.scale},
+       {"windows",
+        {{"train", training.windows[0].size()},
+         {"val", training.windows[1].size()},
+         {"test", training.windows[2].size()},
+         {"train_samples_removed_shared", training.shared_removed}}}});
+  spdlog::info(
+      "scene {}: {}/{}/{} train/val/test windows{}, step scale {:.2f} px, "
+      "labels {:.0f}% / {:.0f}%",
+      scene.spec.name, training.windows[0].size(), training.windows[1].size(),
+      training.windows[2].size(),
+      disjoint_splits
+          ? absl::StrCat(" (", training.shared_removed,
+                         " training samples removed: pedestrians also "
+                         "in val/test)")
+          : std::string(),
+      training.scale, 100 * training.labelled_fraction[0],
+      100 * training.labelled_fraction[1]);
+  loaded.scenes.push_back(std::move(scene));
+  loaded.training.push_back(std::move(training));
+  return absl::OkStatus();
+}
+
+// The scenes of `options.scenes`, split as `options.disjoint_splits` says;
+// for the leave-one-scene-out protocol the training recordings of
+// `options.test_scene` and, unseen, its test scene.
 absl::StatusOr<LoadedScenes> LoadForTraining(
     const TrainCommandOptions& options) {
   const SceneSelection& selection = options.scenes;
-  const bool disjoint_splits = options.disjoint_splits;
-  ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs, SelectScenes(selection));
   LoadedScenes loaded;
-  loaded.data_root = selection.data_root;
   loaded.data["scenes"] = nlohmann::json::array();
-  loaded.data["disjoint_splits"] = disjoint_splits;
+  loaded.data["disjoint_splits"] = options.disjoint_splits;
   PrepareOptions prepare;
-  prepare.splits.disjoint_agents = disjoint_splits;
+  prepare.splits.disjoint_agents = options.disjoint_splits;
   std::string digests;
-  for (const SceneSpec& spec : specs) {
-    ASSIGN_OR_RETURN(SceneData scene, LoadScene(spec, selection.data_root));
-    ASSIGN_OR_RETURN(
-        SceneTrainingData training,
-        PrepareScene(scene, selection.data_root, prepare));
-    ASSIGN_OR_RETURN(
-        const store::FileDigest digest,
-        store::Sha256File(Resolve(selection.data_root, spec.annotations)));
-    digests += digest.sha256;
-    loaded.data["scenes"].push_back({{"name", spec.name},
-                                     {"annotations", spec.annotations},
-                                     {"sha256", digest.sha256},
-                                     {"scale_px", training.scale},
-                                     {"windows",
-                                      {{"train", training.windows[0].size()},
-                                       {"val", training.windows[1].size()},
-                                       {"test", training.windows[2].size()},
-                                       {"train_samples_removed_shared",
-                                        training.shared_removed}}}});
-    spdlog::info(
-        "scene {}: {}/{}/{} train/val/test windows{}, step scale {:.2f} px, "
-        "labels {:.0f}% / {:.0f}%",
-        spec.name, training.windows[0].size(), training.windows[1].size(),
-        training.windows[2].size(),
-        disjoint_splits
-            ? absl::StrCat(" (", training.shared_removed,
-                           " training samples removed: pedestrians also "
-                           "in val/test)")
-            : std::string(),
-        training.scale,
-        100 * training.labelled_fraction[0],
-        100 * training.labelled_fraction[1]);
-    loaded.scenes.push_back(std::move(scene));
-    loaded.training.push_back(std::move(training));
+  if (selection.protocol == "loo") {
+    if (options.test_scene.empty()) {
+      return absl::InvalidArgumentError(
+          "--test-scene is required with --protocol loo");
+    }
+    const LooSource source = LooSourceOf(selection);
+    ASSIGN_OR_RETURN(LooScene loo, LoadLooScene(source, options.test_scene));
+    loaded.data_root = source.image_root;
+    loaded.windows = LooWindowOptions();
+    loaded.data["protocol"] = "loo";
+    loaded.data["test_scene"] = options.test_scene;
+    prepare.windows = loaded.windows;
+    for (SceneData& recording : loo.training) {
+      std::vector<std::string> files;
+      for (const SceneSegment& segment : recording.segments)
+        files.push_back(segment.file);
+      RETURN_IF_ERROR(AddTrainingScene(std::move(recording), files, prepare,
+                                       loaded, digests));
+    }
+    loaded.unseen.push_back(std::move(loo.test));
+  } else {
+    ASSIGN_OR_RETURN(const std::vector<SceneSpec> specs,
+                     SelectScenes(selection));
+    loaded.data_root = selection.data_root;
+    for (const SceneSpec& spec : specs) {
+      ASSIGN_OR_RETURN(SceneData scene, LoadScene(spec, selection.data_root));
+      RETURN_IF_ERROR(AddTrainingScene(
+          std::move(scene), {Resolve(selection.data_root, spec.annotations)},
+          prepare, loaded, digests));
+    }
   }
   loaded.data["hash"] = store::Sha256Hex(digests);
   return loaded;
@@ -127,11 +173,15 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
 }
 
 struct RowOutcome {
+  // The test split; for the leave-one-scene-out protocol the unseen test
+  // scene with its uploaded map.
   EvaluationResult single;
   // The selected model on the validation split, single sample, per scene
   // (for choosing settings without looking at the test split).
   EvaluationResult validation;
   EvaluationResult best_of;
+  // Leave-one-scene-out with maps: the unseen scene with its map zeroed.
+  std::optional<EvaluationResult> zeroed_single, zeroed_best_of;
   TrainResult train;
 };
 
@@ -140,10 +190,21 @@ absl::StatusOr<EvaluationResult> EvaluateSplit(WindowPredictor& model,
                                                int samples,
                                                Split split = Split::kTest) {
   EvaluateOptions eval;
+  eval.windows = loaded.windows;
   eval.split = split;
   eval.num_samples = samples;
   eval.data_root = loaded.data_root;
-  return Evaluate(model, loaded.scenes, eval);
+  const bool unseen = split == Split::kTest && !loaded.unseen.empty();
+  return Evaluate(model, unseen ? loaded.unseen : loaded.scenes, eval);
+}
+
+// The model in `model_dir` as a predictor of `loaded`'s scenes (the unseen
+// ones as uploads).
+absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadRowPredictor(
+    const LoadedScenes& loaded, const std::string& model_dir,
+    const std::string& name, int threads, uint64_t seed, bool zero_maps) {
+  return LoadPredictorWithUploads(model_dir, name, threads, seed, zero_maps,
+                                  loaded.unseen, loaded.data_root);
 }
 
 // Writes two pictures per scene for `model`: one sample for six test
@@ -172,6 +233,9 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
                                             const std::string& pictures_dir) {
   TrainOptions train = options.train;
   ASSIGN_OR_RETURN(train.model, RowConfig(options));
+  // The model observes and predicts what the protocol's windows hold.
+  train.model.obs_len = loaded.windows.obs_len;
+  train.model.pred_len = loaded.windows.pred_len;
   train.out_dir = run_dir;
   train.run_name = options.row;
   RowOutcome outcome;
@@ -179,16 +243,30 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   // Rank 0 alone evaluates, writes pictures and publishes.
   if (train.distributed.rank != 0) return outcome;
   ASSIGN_OR_RETURN(std::unique_ptr<WindowPredictor> model,
-                   LoadLearnedPredictor(outcome.train.best_dir, options.row,
-                                        train.threads, train.seed));
+                   LoadRowPredictor(loaded, outcome.train.best_dir, options.row,
+                                    train.threads, train.seed,
+                                    /*zero_maps=*/false));
   ASSIGN_OR_RETURN(outcome.single, EvaluateSplit(*model, loaded, 1));
   ASSIGN_OR_RETURN(outcome.validation,
                    EvaluateSplit(*model, loaded, 1, Split::kVal));
   ASSIGN_OR_RETURN(outcome.best_of,
                    EvaluateSplit(*model, loaded, options.best_of));
-  RETURN_IF_ERROR(WriteExamples(*model, loaded, options.scenes.data_root,
-                                pictures_dir + "/predictions",
-                                options.best_of));
+  if (!loaded.unseen.empty() && train.model.use_maps) {
+    ASSIGN_OR_RETURN(
+        std::unique_ptr<WindowPredictor> zeroed,
+        LoadRowPredictor(loaded, outcome.train.best_dir,
+                         options.row + "-zero-maps", train.threads, train.seed,
+                         /*zero_maps=*/true));
+    ASSIGN_OR_RETURN(outcome.zeroed_single, EvaluateSplit(*zeroed, loaded, 1));
+    ASSIGN_OR_RETURN(outcome.zeroed_best_of,
+                     EvaluateSplit(*zeroed, loaded, options.best_of));
+  }
+  // The paper protocol's pictures (its scenes' own test windows).
+  if (loaded.unseen.empty()) {
+    RETURN_IF_ERROR(WriteExamples(*model, loaded, options.scenes.data_root,
+                                  pictures_dir + "/predictions",
+                                  options.best_of));
+  }
   if (train.model.use_maps) {
     RETURN_IF_ERROR(
         RenderLearnedMaps(outcome.train.best_dir,
@@ -247,24 +325,45 @@ absl::Status RunTrain(const TrainCommandOptions& options) {
                                     options.train.out_dir));
   if (options.train.distributed.rank != 0) return absl::OkStatus();
   ASSIGN_OR_RETURN(auto cv, MakeBaseline("cv"));
+  // The leave-one-scene-out protocol's constant velocity predicts in metres.
+  if (!loaded.unseen.empty()) cv = PredictInMetres(std::move(cv));
   ASSIGN_OR_RETURN(const EvaluationResult cv_result,
                    EvaluateSplit(*cv, loaded, 1));
   ASSIGN_OR_RETURN(const EvaluationResult cv_val,
                    EvaluateSplit(*cv, loaded, 1, Split::kVal));
-  const std::vector<EvaluationResult> single = {cv_result, outcome.single};
-  const std::vector<EvaluationResult> best = {cv_result, outcome.best_of};
+  std::vector<EvaluationResult> single = {cv_result, outcome.single};
+  std::vector<EvaluationResult> best = {cv_result, outcome.best_of};
+  if (outcome.zeroed_single) single.push_back(*outcome.zeroed_single);
+  if (outcome.zeroed_best_of) best.push_back(*outcome.zeroed_best_of);
   const std::vector<EvaluationResult> val = {cv_val, outcome.validation};
   std::printf("ADE / FDE in pixels, test split, single sample\n%s\n",
               FormatTable(single, false).c_str());
   std::printf("best of %d\n%s", options.best_of,
               FormatTable(best, false).c_str());
+  if (!loaded.unseen.empty()) {
+    std::printf("Leave-one-scene-out, ADE / FDE in metres, single sample\n%s\n"
+                "best of %d per agent\n%s",
+                FormatLooTable(single).c_str(), options.best_of,
+                FormatLooTable(best).c_str());
+  }
   RETURN_IF_ERROR(
       WriteFileAtomically(
           options.train.out_dir + "/results.md",
           TableMarkdown(single, best, options.best_of, val)));
   nlohmann::json j = {{"single", ResultsToJson(single)},
                       {"best_of", ResultsToJson(best)},
-                      {"validation", ResultsToJson(val)}};
+                      {"validation", ResultsToJson(val)},
+                      {"best_of_k", options.best_of},
+                      {"training_data", loaded.data},
+                      {"source_commit", SourceCommit()},
+                      {"training",
+                       {{"epochs_run", outcome.train.history.size()},
+                        {"best_epoch", outcome.train.best_epoch},
+                        {"best_val_ade_px", outcome.train.best_val_ade},
+                        {"best_val_min_ade_px", outcome.train.best_val_min_ade},
+                        {"seconds", outcome.train.seconds},
+                        {"patience_stopped", outcome.train.patience_stopped},
+                        {"time_limit_stopped", outcome.train.stopped_early}}}};
   return WriteFileAtomically(options.train.out_dir + "/results.json",
                              j.dump(2) + "\n");
 }

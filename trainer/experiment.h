@@ -15,6 +15,11 @@ namespace dcm::trainer {
 
 struct TrainCommandOptions {
   SceneSelection scenes;
+  // With scenes.protocol "loo": the test scene (eth, hotel, univ, zara1,
+  // zara2). The model trains on its training recordings (one map each) and
+  // selects on their val files; its test files are predicted as an
+  // uploaded scene (trainer/uploaded_map.h), and again with that map zeroed.
+  std::string test_scene;
   // Paper row: sgan, sgan-p, ours, ours-no-pooling, ours-no-labels.
   std::string row = "ours";
   // Training options; train.model is replaced by the row's config with the

@@ -591,6 +591,10 @@ absl::StatusOr<TrainResult> TrainImpl(
     std::vector<WindowRef> order = train;
     for (size_t i = order.size(); i > 1; --i)
       std::swap(order[i - 1], order[rng.UniformInt(i)]);
+    if (options.windows_per_epoch > 0 &&
+        static_cast<int64_t>(order.size()) > options.windows_per_epoch) {
+      order.resize(static_cast<size_t>(options.windows_per_epoch));
+    }
 
     model->train(true);
     EpochStats stats;
@@ -1133,17 +1137,29 @@ absl::StatusOr<TrainResult> Train(const std::vector<SceneTrainingData>& scenes,
 
 absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
     const std::string& model_dir, const std::string& name, int threads,
-    uint64_t seed, bool zero_maps) {
+    uint64_t seed, bool zero_maps, const std::vector<AddedScene>& added) {
   return TorchCall(
       "loading model",
       [&]() -> absl::StatusOr<std::unique_ptr<WindowPredictor>> {
         at::set_num_threads(std::max(1, threads));
         ASSIGN_OR_RETURN(auto description, ReadModelJson(model_dir));
+        std::vector<SavedScene>& scenes = description.second;
+        const size_t trained = scenes.size();
+        for (const AddedScene& a : added)
+          scenes.push_back({a.name, {a.height, a.width}, a.scale});
         std::vector<predictor::MapSize> sizes;
-        for (const SavedScene& s : description.second) sizes.push_back(s.size);
+        for (const SavedScene& s : scenes) sizes.push_back(s.size);
         ASSIGN_OR_RETURN(std::unique_ptr<DeepContextModel> model,
                          DeepContextModel::Create(description.first, sizes));
-        RETURN_IF_ERROR(model->Load(model_dir));
+        RETURN_IF_ERROR(model->LoadNetworks(model_dir));
+        if (model->config().use_maps) {
+          for (size_t i = 0; i < scenes.size(); ++i) {
+            const std::string file =
+                i < trained ? absl::StrCat(model_dir, "/maps/", i, "/map.pt")
+                            : added[i - trained].map_file;
+            RETURN_IF_ERROR(model->LoadMap(static_cast<int64_t>(i), file));
+          }
+        }
         model->train(false);
         if (zero_maps && model->config().use_maps) {
           torch::NoGradGuard no_grad;
@@ -1151,8 +1167,8 @@ absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
             model->maps()->map(i).zero_();
         }
         return std::unique_ptr<WindowPredictor>(
-            std::make_unique<LearnedPredictor>(
-                name, std::move(model), std::move(description.second), seed));
+            std::make_unique<LearnedPredictor>(name, std::move(model),
+                                               std::move(scenes), seed));
       });
 }
 

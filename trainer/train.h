@@ -24,6 +24,11 @@ struct TrainOptions {
   predictor::ModelConfig model;
   // Passes over the training windows. Default: 200 (the paper).
   int epochs = 200;
+  // Windows trained on per epoch: the first this many of the epoch's
+  // shuffled order (a different subset every epoch); 0 = all. Bounds an
+  // epoch's time on large training sets (the leave-one-scene-out protocol's
+  // 9k-29k samples).
+  int64_t windows_per_epoch = 0;
   // Windows per batch (all their agents together). Default: 32 (the paper).
   int batch_size = 32;
   // Adam learning rates. Default: 5e-3 for both (the paper).
@@ -124,14 +129,28 @@ struct TrainResult {
 absl::StatusOr<TrainResult> Train(const std::vector<SceneTrainingData>& scenes,
                                   const TrainOptions& options);
 
+// A scene the model was not trained on, predicted with the map in
+// `map_file` (as DeepContextModel::SaveMap writes it; an uploaded scene's
+// map, trainer/uploaded_map.h).
+struct AddedScene {
+  std::string name;
+  int64_t height = 0;
+  int64_t width = 0;
+  // Pixels per normalised unit.
+  double scale = 1.0;
+  std::string map_file;
+};
+
 // Loads the model saved in `model_dir` (a TrainResult::best_dir) as a
-// WindowPredictor for the evaluation harness. It predicts scenes by name;
-// a scene it was not trained on is an error. `zero_maps` replaces every
-// scene's map by zeros after loading (an ablation: what the predictor loses
-// without the maps' content); a model without maps ignores it.
+// WindowPredictor for the evaluation harness. It predicts scenes by name:
+// those it was trained on and the `added` ones; any other is an error.
+// `zero_maps` replaces every scene's map (the added ones' too) by zeros
+// after loading (an ablation: what the predictor loses without the maps'
+// content); a model without maps ignores it and `added`'s map files.
 absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
     const std::string& model_dir, const std::string& name, int threads,
-    uint64_t seed, bool zero_maps = false);
+    uint64_t seed, bool zero_maps = false,
+    const std::vector<AddedScene>& added = {});
 
 // Writes per scene of the model in `model_dir`: <scene>_map_pca.png (first
 // three principal components of the map as RGB), <scene>_map_labels.png

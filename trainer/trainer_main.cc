@@ -54,6 +54,11 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--batch-size", t.batch_size, "Windows per batch")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--windows-per-epoch", t.windows_per_epoch,
+                  "Train on this many windows of each epoch's shuffled order "
+                  "(a different subset every epoch; 0 = all)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--g-lr", t.g_learning_rate,
                   "Generator (and maps) Adam learning rate")
       ->capture_default_str();
@@ -332,6 +337,12 @@ int main(int argc, char** argv) {
       "train",
       "Train one learned model (a paper row), evaluate it, publish it");
   AddSceneFlags(train_cmd, &train.scenes, /*data_root_required=*/true);
+  AddProtocolFlags(train_cmd, &train.scenes);
+  train_cmd->add_option(
+      "--test-scene", train.test_scene,
+      "With --protocol loo: the test scene (eth, hotel, univ, zara1, zara2); "
+      "trains on its training recordings, tests on its unseen scene with an "
+      "uploaded map and with that map zeroed");
   train_cmd
       ->add_option("--row", train.row,
                    "sgan, sgan-p, ours, ours-no-pooling, ours-no-labels")

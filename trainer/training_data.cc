@@ -24,6 +24,18 @@ double RmsStepLength(const std::vector<Window>& windows) {
   return n > 0 && sum > 0 ? std::sqrt(sum / static_cast<double>(n)) : 1.0;
 }
 
+std::optional<std::array<double, 9>> WorldFromPixelOf(const SceneData& scene) {
+  if (scene.spec.homography.file.empty() &&
+      !scene.spec.homography.matrix.has_value()) {
+    return std::nullopt;
+  }
+  const Eigen::Matrix3d& h = scene.homography.world_from_pixel();
+  std::array<double, 9> m;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) m[3 * r + c] = h(r, c);
+  return m;
+}
+
 absl::StatusOr<SceneTrainingData> PrepareScene(const SceneData& scene,
                                                const std::string& data_root,
                                                const PrepareOptions& options) {
@@ -40,14 +52,7 @@ absl::StatusOr<SceneTrainingData> PrepareScene(const SceneData& scene,
         absl::StrCat("scene '", data.name, "' has no training windows"));
   }
   data.scale = RmsStepLength(data.windows[static_cast<int>(Split::kTrain)]);
-  if (!scene.spec.homography.file.empty() ||
-      scene.spec.homography.matrix.has_value()) {
-    const Eigen::Matrix3d& h = scene.homography.world_from_pixel();
-    std::array<double, 9> m;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) m[3 * r + c] = h(r, c);
-    data.world_from_pixel = m;
-  }
+  data.world_from_pixel = WorldFromPixelOf(scene);
 
   const std::string image_path = Resolve(data_root, scene.spec.reference_image);
   const cv::Mat bgr = cv::imread(image_path, cv::IMREAD_COLOR);

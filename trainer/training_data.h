@@ -54,6 +54,11 @@ absl::StatusOr<SceneTrainingData> PrepareScene(const SceneData& scene,
                                                const std::string& data_root,
                                                const PrepareOptions& options);
 
+// The scene description's homography as world_from_pixel (homogeneous
+// pixels x = column, y = row, 1 to world metres, row-major); nullopt when
+// the description gives none.
+std::optional<std::array<double, 9>> WorldFromPixelOf(const SceneData& scene);
+
 // Returns the RMS step length (pixels) over the observed and predicted steps
 // of `windows`; 1 if there are none.
 double RmsStepLength(const std::vector<Window>& windows);

@@ -1,0 +1,45 @@
+// A scene the model never trained on, given the map the server's
+// UploadScene would give it: the reference image's bytes decoded by
+// serving::PrepareUpload, encoded by MapEncoder_R of the saved weights
+// through serving::EncodeImageToMapFile, its scale by
+// serving::DerivedUploadScale. The leave-one-scene-out protocol's test
+// scenes are predicted this way. No LibTorch in this header.
+#ifndef DCM_TRAINER_UPLOADED_MAP_H_
+#define DCM_TRAINER_UPLOADED_MAP_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "trainer/dataset.h"
+#include "trainer/evaluate.h"
+#include "trainer/train.h"
+
+namespace dcm::trainer {
+
+// Encodes `scene`'s reference image (resolved against `data_root`) with the
+// model saved in `model_dir` (a TrainResult::best_dir) as an upload of it
+// with its homography and no scale, writing the map to `map_file` (its
+// directory is created). A model without maps writes nothing (map_file
+// empty) and only the scale is derived. Errors name the file or the
+// upload's field (serving/scene_upload.h); FAILED_PRECONDITION for a scene
+// without a homography (the scale derives from it).
+absl::StatusOr<AddedScene> EncodeSceneAsUpload(const std::string& model_dir,
+                                               const SceneData& scene,
+                                               const std::string& data_root,
+                                               const std::string& map_file);
+
+// LoadLearnedPredictor of the model in `model_dir` that also predicts
+// `unseen` as uploaded scenes: each one's map is EncodeSceneAsUpload's,
+// written to <model_dir>/../uploaded/<scene>/map.pt (and zeroed with
+// `zero_maps`, as every map).
+absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadPredictorWithUploads(
+    const std::string& model_dir, const std::string& name, int threads,
+    uint64_t seed, bool zero_maps, const std::vector<SceneData>& unseen,
+    const std::string& data_root);
+
+}  // namespace dcm::trainer
+
+#endif  // DCM_TRAINER_UPLOADED_MAP_H_
