@@ -31,7 +31,7 @@ endforeach()
 # server_fixture.cc includes torch.
 dcm_add_test(NAME server_e2e_test
   SOURCES server/server_e2e_test.cc server/upload_limits_e2e_test.cc
-          server/server_fixture.cc
+          server/loo_e2e_test.cc server/server_fixture.cc
   DEPS dcm::server dcm::serving dcm::trainer dcm::store dcm::opencv
        dcm::server_process nlohmann_json::nlohmann_json)
 add_dependencies(server_e2e_test dcm-server dcm)

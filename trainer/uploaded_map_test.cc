@@ -13,12 +13,11 @@
 
 #include "common/file.h"
 #include "predictor/deep_context_model.h"
-#include "predictor/model_config.h"
 #include "serving/engine.h"
 #include "serving/model_manager.h"
 #include "store/store.h"
-#include "tests/testing/paths.h"
 #include "trainer/loo.h"
+#include "trainer/loo_test_util.h"
 #include "trainer/publish.h"
 #include "trainer/test_util.h"
 #include "trainer/training_data.h"
@@ -26,54 +25,18 @@
 namespace dcm::trainer {
 namespace {
 
-LooSource RealSource() {
-  LooSource source;
-  source.image_root = dcm::testing::EthUcyRoot();
-  source.data_root = dcm::testing::EnvOr(
-      "DCM_ETHUCY_LOO_ROOT", (source.image_root + "/../ethucy_loo").c_str());
-  source.only = {"eth"};
-  return source;
-}
-
 TEST(UploadedMapRealDataTest, TheServersUploadAndTheExperimentAgree) {
-  const LooSource source = RealSource();
-  if (!std::filesystem::exists(source.data_root + "/eth/test") ||
-      !std::filesystem::exists(source.image_root + "/eth/H.txt")) {
+  const LooSource source = testing::RealLooSource();
+  if (!testing::HaveRealLooData(source)) {
     GTEST_SKIP() << "leave-one-scene-out data not found at "
                  << source.data_root << " or images at " << source.image_root
                  << "; skipping";
   }
   absl::StatusOr<LooScene> loo = LoadLooScene(source, "eth");
   ASSERT_TRUE(loo.ok()) << loo.status();
-  // One training recording (hotel), 8 validation windows.
-  const SceneData* hotel = nullptr;
-  for (const SceneData& s : loo->training)
-    if (s.spec.name == "biwi_hotel") hotel = &s;
-  ASSERT_NE(hotel, nullptr);
-  PrepareOptions prepare;
-  prepare.windows = LooWindowOptions();
-  absl::StatusOr<SceneTrainingData> prepared =
-      PrepareScene(*hotel, source.image_root, prepare);
-  ASSERT_TRUE(prepared.ok()) << prepared.status();
-  prepared->windows[static_cast<int>(Split::kVal)].resize(8);
-
   const std::string dir = testing::FreshTempDir("uploaded_map_test");
-  TrainOptions options;
-  absl::StatusOr<predictor::ModelConfig> config =
-      predictor::ModelConfigForRow("ours-20v");
-  ASSERT_TRUE(config.ok());
-  options.model = *config;
-  options.model.resnet_base_width = 8;
-  options.model.aux_patches_per_scene = 1;
-  options.model.best_k = 2;
-  options.model.obs_len = LooWindowOptions().obs_len;
-  options.model.pred_len = LooWindowOptions().pred_len;
-  options.epochs = 1;
-  options.windows_per_epoch = 8;
-  options.batch_size = 8;
-  options.progress = false;
-  options.out_dir = dir + "/run";
-  absl::StatusOr<TrainResult> trained = Train({*prepared}, options);
+  absl::StatusOr<TrainResult> trained = testing::TrainTinyLooModel(
+      *loo, "biwi_hotel", source.image_root, dir + "/run");
   ASSERT_TRUE(trained.ok()) << trained.status();
   // One epoch of 8 windows: one batch.
   ASSERT_EQ(trained->history.size(), 1u);
