@@ -473,9 +473,13 @@ class Checker:
                 self.step(ph, "shard %d loads the weights, serves %s" % (i, expected[i]),
                           wait_for, "scenes of shard %d" % i, lambda i=i: loaded(i), 60)
             c = Client(router, token=open(self.token).read().strip(), timeout=60)
+            # HAProxy marks a shard DOWN when its first TCP check comes before
+            # the shard listens, and UP again only after later checks: until
+            # then it answers 503 (UNAVAILABLE), so the upload is retried.
             for s in UPLOADED:
                 r = self.step(ph, "upload %s through the router (owner: shard %d)" % (s, owner[s]),
-                              c.upload_scene, s, png(128, 96), scale=12.0)
+                              wait_for, "upload %s through the router" % s,
+                              lambda s=s: c.upload_scene(s, png(128, 96), scale=12.0), 30)
                 if r.map_version <= 0:
                     raise CheckFailed("upload %s: map version %d" % (s, r.map_version))
                 expected[owner[s]].append(s)
