@@ -178,12 +178,14 @@ absl::Status RunEval(const EvalOptions& options) {
                            ? path.parent_path().filename().string()
                            : path.filename().string();
     if (options.zero_maps) name += "-zero-maps";
-    ASSIGN_OR_RETURN(
-        auto model,
-        LoadPredictorWithUploads(dir, name, /*threads=*/1, options.seed,
-                                 options.zero_maps,
-                                 uploads ? scenes : no_uploads,
-                                 LooSourceOf(options.scenes).image_root));
+    ASSIGN_OR_RETURN(const std::vector<AddedScene> added,
+                     EncodeScenesAsUploads(
+                         dir, name, uploads ? scenes : no_uploads,
+                         LooSourceOf(options.scenes).image_root));
+    ASSIGN_OR_RETURN(auto model,
+                     LoadLearnedPredictor(dir, name, /*threads=*/1,
+                                          options.seed, options.zero_maps,
+                                          added));
     models.push_back(std::move(model));
   }
   eval.split = split_kind;

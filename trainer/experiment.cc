@@ -198,15 +198,6 @@ absl::StatusOr<EvaluationResult> EvaluateSplit(WindowPredictor& model,
   return Evaluate(model, unseen ? loaded.unseen : loaded.scenes, eval);
 }
 
-// The model in `model_dir` as a predictor of `loaded`'s scenes (the unseen
-// ones as uploads).
-absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadRowPredictor(
-    const LoadedScenes& loaded, const std::string& model_dir,
-    const std::string& name, int threads, uint64_t seed, bool zero_maps) {
-  return LoadPredictorWithUploads(model_dir, name, threads, seed, zero_maps,
-                                  loaded.unseen, loaded.data_root);
-}
-
 // Writes two pictures per scene for `model`: one sample for six test
 // windows (<scene>_<model>_examples.png) and `num_samples` samples for three
 // (<scene>_<model>_samples.png).
@@ -242,10 +233,14 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   ASSIGN_OR_RETURN(outcome.train, Train(loaded.training, train));
   // Rank 0 alone evaluates, writes pictures and publishes.
   if (train.distributed.rank != 0) return outcome;
+  // The unseen scenes' maps, encoded once for both predictors below.
+  ASSIGN_OR_RETURN(const std::vector<AddedScene> uploads,
+                   EncodeScenesAsUploads(outcome.train.best_dir, options.row,
+                                         loaded.unseen, loaded.data_root));
   ASSIGN_OR_RETURN(std::unique_ptr<WindowPredictor> model,
-                   LoadRowPredictor(loaded, outcome.train.best_dir, options.row,
-                                    train.threads, train.seed,
-                                    /*zero_maps=*/false));
+                   LoadLearnedPredictor(outcome.train.best_dir, options.row,
+                                        train.threads, train.seed,
+                                        /*zero_maps=*/false, uploads));
   ASSIGN_OR_RETURN(outcome.single, EvaluateSplit(*model, loaded, 1));
   ASSIGN_OR_RETURN(outcome.validation,
                    EvaluateSplit(*model, loaded, 1, Split::kVal));
@@ -254,9 +249,9 @@ absl::StatusOr<RowOutcome> TrainAndEvaluate(const LoadedScenes& loaded,
   if (!loaded.unseen.empty() && train.model.use_maps) {
     ASSIGN_OR_RETURN(
         std::unique_ptr<WindowPredictor> zeroed,
-        LoadRowPredictor(loaded, outcome.train.best_dir,
-                         options.row + "-zero-maps", train.threads, train.seed,
-                         /*zero_maps=*/true));
+        LoadLearnedPredictor(outcome.train.best_dir, options.row + "-zero-maps",
+                             train.threads, train.seed, /*zero_maps=*/true,
+                             uploads));
     ASSIGN_OR_RETURN(outcome.zeroed_single, EvaluateSplit(*zeroed, loaded, 1));
     ASSIGN_OR_RETURN(outcome.zeroed_best_of,
                      EvaluateSplit(*zeroed, loaded, options.best_of));

@@ -78,10 +78,9 @@ absl::StatusOr<AddedScene> EncodeSceneAsUpload(const std::string& model_dir,
   return added;
 }
 
-absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadPredictorWithUploads(
-    const std::string& model_dir, const std::string& name, int threads,
-    uint64_t seed, bool zero_maps, const std::vector<SceneData>& unseen,
-    const std::string& data_root) {
+absl::StatusOr<std::vector<AddedScene>> EncodeScenesAsUploads(
+    const std::string& model_dir, const std::string& name,
+    const std::vector<SceneData>& unseen, const std::string& data_root) {
   std::vector<AddedScene> added;
   for (const SceneData& scene : unseen) {
     const std::string file =
@@ -95,8 +94,7 @@ absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadPredictorWithUploads(
         a.map_file.empty() ? "" : absl::StrCat(", map ", a.map_file));
     added.push_back(std::move(a));
   }
-  return LoadLearnedPredictor(model_dir, name, threads, seed, zero_maps,
-                              added);
+  return added;
 }
 
 }  // namespace dcm::trainer

@@ -7,14 +7,11 @@
 #ifndef DCM_TRAINER_UPLOADED_MAP_H_
 #define DCM_TRAINER_UPLOADED_MAP_H_
 
-#include <cstdint>
-#include <memory>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "trainer/dataset.h"
-#include "trainer/evaluate.h"
 #include "trainer/train.h"
 
 namespace dcm::trainer {
@@ -31,14 +28,15 @@ absl::StatusOr<AddedScene> EncodeSceneAsUpload(const std::string& model_dir,
                                                const std::string& data_root,
                                                const std::string& map_file);
 
-// LoadLearnedPredictor of the model in `model_dir` that also predicts
-// `unseen` as uploaded scenes: each one's map is EncodeSceneAsUpload's,
-// written to <model_dir>/../uploaded/<scene>/map.pt (and zeroed with
-// `zero_maps`, as every map).
-absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadPredictorWithUploads(
-    const std::string& model_dir, const std::string& name, int threads,
-    uint64_t seed, bool zero_maps, const std::vector<SceneData>& unseen,
-    const std::string& data_root);
+// EncodeSceneAsUpload of every scene of `unseen` with the model in
+// `model_dir`, each map written to <model_dir>/../uploaded/<scene>/map.pt;
+// logs one line per scene, naming the run `name`. The result is what
+// LoadLearnedPredictor(model_dir, ..., added) takes to predict them (once
+// encoded, for as many predictors as wanted, e.g. with and without
+// zero_maps).
+absl::StatusOr<std::vector<AddedScene>> EncodeScenesAsUploads(
+    const std::string& model_dir, const std::string& name,
+    const std::vector<SceneData>& unseen, const std::string& data_root);
 
 }  // namespace dcm::trainer
 

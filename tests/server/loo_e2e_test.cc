@@ -90,10 +90,13 @@ TEST(LooServedE2ETest, PredictOnTheUploadedSceneScoresAsTheExperiment) {
   ASSERT_EQ(slice_windows.size(), 10u);
 
   // The experiment's figures on the slice: sample 0 (the mode).
+  absl::StatusOr<std::vector<trainer::AddedScene>> uploads =
+      trainer::EncodeScenesAsUploads(trained->best_dir, "ours-20v", {slice},
+                                     source.image_root);
+  ASSERT_TRUE(uploads.ok()) << uploads.status();
   absl::StatusOr<std::unique_ptr<trainer::WindowPredictor>> experiment =
-      trainer::LoadPredictorWithUploads(trained->best_dir, "ours-20v", 1, 1,
-                                        /*zero_maps=*/false, {slice},
-                                        source.image_root);
+      trainer::LoadLearnedPredictor(trained->best_dir, "ours-20v", 1, 1,
+                                    /*zero_maps=*/false, *uploads);
   ASSERT_TRUE(experiment.ok()) << experiment.status();
   trainer::EvaluateOptions eval;
   eval.windows = windows;
