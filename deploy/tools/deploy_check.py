@@ -474,8 +474,9 @@ class Checker:
                           wait_for, "scenes of shard %d" % i, lambda i=i: loaded(i), 60)
             c = Client(router, token=open(self.token).read().strip(), timeout=60)
             # HAProxy marks a shard DOWN when its first TCP check comes before
-            # the shard listens, and UP again only after later checks: until
-            # then it answers 503 (UNAVAILABLE), so the upload is retried.
+            # the shard listens, and UP again at its next check (within 1 s,
+            # haproxy.cfg): until then it answers 503 (UNAVAILABLE), so the
+            # upload is retried.
             for s in UPLOADED:
                 r = self.step(ph, "upload %s through the router (owner: shard %d)" % (s, owner[s]),
                               wait_for, "upload %s through the router" % s,
