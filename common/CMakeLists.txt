@@ -1,4 +1,5 @@
 add_library(dcm_common
+  allocator.cc
   file.cc
   homography.cc
   rng.cc

@@ -6,6 +6,7 @@ add_library(dcm_server_core
   auth.cc
   batcher.cc
   health_service.cc
+  idle_spin.cc
   logging.cc
   metrics.cc
   metrics_http.cc

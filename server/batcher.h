@@ -7,6 +7,11 @@
 // an item whose deadline passed is answered DEADLINE_EXCEEDED before any
 // compute is spent on it.
 //
+// At most `threads` batches compute at once (compute slots). With
+// `compute_inline`, a Submit that finds nothing queued and a slot free
+// computes its item on the caller's thread: a lone request at light load
+// is not handed to a worker and back (one thread wake-up less each way).
+//
 // The compute function is a parameter (the server passes
 // serving::PredictWindows), so the batching policy is testable without a
 // model.
@@ -36,8 +41,11 @@ namespace dcm::server {
 struct BatchTiming {
   double queue_seconds = 0.0;      // Submit -> its batch starts computing
   double inference_seconds = 0.0;  // the compute call of its batch
+  // The compute call's own breakdown (what the compute function reports).
+  serving::PredictTiming compute;
   int batch_windows = 0;           // windows in its batch
   int batch_agents = 0;            // agents in its batch
+  bool computed_inline = false;    // on the Submit caller's thread
 };
 
 // One window to predict and where its answer goes.
@@ -49,17 +57,20 @@ struct BatchItem {
   const void* group = nullptr;
   // absl::InfiniteFuture() = no deadline.
   absl::Time deadline = absl::InfiniteFuture();
-  // Called exactly once, from a worker thread (or from Submit's caller
-  // never: a failed Submit does not call it). Must not block for long.
+  // Called exactly once, from a worker thread, or (compute_inline) from
+  // Submit's caller before Submit returns; a failed Submit does not call it.
+  // Must not block for long.
   std::function<void(absl::StatusOr<serving::WindowSamples>, BatchTiming)>
       done;
 };
 
 // Computes a batch; returns one WindowSamples per window, in order. All
-// windows of one call share the item group.
+// windows of one call share the item group. May fill the timing (never
+// null).
 using BatchComputeFn =
     std::function<absl::StatusOr<std::vector<serving::WindowSamples>>(
-        absl::Span<const serving::WindowInput* const>)>;
+        absl::Span<const serving::WindowInput* const>,
+        serving::PredictTiming*)>;
 
 class Batcher {
  public:
@@ -71,8 +82,13 @@ class Batcher {
     // forms a batch of its own). >= 1.
     int max_batch_agents = 512;
     // A worker waits at most this long after the oldest queued item before
-    // computing a partial batch. 0 = compute what is queued at once.
-    absl::Duration max_queue_delay = absl::Microseconds(500);
+    // computing a partial batch. 0 = compute what is queued at once: items
+    // that arrive while a batch computes form the next batch.
+    absl::Duration max_queue_delay = absl::ZeroDuration();
+    // Compute a lone item on the Submit caller's thread when a compute slot
+    // is free (only with max_queue_delay 0 or batching off, where nobody
+    // waits for more items anyway).
+    bool compute_inline = false;
     // Windows that may wait in the queue; Submit beyond it fails with
     // RESOURCE_EXHAUSTED. >= 1.
     int max_queue = 1024;
@@ -106,6 +122,9 @@ class Batcher {
   // Windows waiting in the queue now.
   int QueueDepth() const ABSL_LOCKS_EXCLUDED(mu_);
 
+  // Items computed on a Submit caller's thread so far.
+  int64_t InlineComputed() const ABSL_LOCKS_EXCLUDED(mu_);
+
  private:
   struct Queued {
     BatchItem item;
@@ -119,6 +138,9 @@ class Batcher {
   // Moves expired items to `expired` and the next batch to `batch`.
   void TakeBatch(std::vector<Queued>* batch, std::vector<Queued>* expired)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Computes `batch` (one slot already taken) and answers every item.
+  void Compute(std::vector<Queued>& batch, bool computed_inline)
+      ABSL_LOCKS_EXCLUDED(mu_);
 
   const Options options_;
   const BatchComputeFn compute_;
@@ -126,6 +148,9 @@ class Batcher {
   std::deque<Queued> queue_ ABSL_GUARDED_BY(mu_);
   int64_t queued_agents_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  // Compute slots not in use (options_.threads at rest).
+  int free_slots_ ABSL_GUARDED_BY(mu_);
+  int64_t inline_computed_ ABSL_GUARDED_BY(mu_) = 0;
   std::vector<std::thread> workers_;
   absl::Mutex shutdown_mu_;
 };

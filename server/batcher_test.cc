@@ -24,12 +24,24 @@ serving::WindowInput Window(int agents, double tag) {
 struct FakeCompute {
   absl::Mutex mu;
   std::vector<std::pair<int, int>> batches ABSL_GUARDED_BY(mu);
+  std::vector<std::thread::id> threads ABSL_GUARDED_BY(mu);  // per call
   std::atomic<int> calls{0};
+  std::atomic<int> computing{0};      // calls running now
+  std::atomic<int> max_computing{0};  // most calls ever running at once
   absl::Notification* gate = nullptr;  // compute blocks until notified
 
   BatchComputeFn Fn() {
-    return [this](absl::Span<const serving::WindowInput* const> windows)
+    return [this](absl::Span<const serving::WindowInput* const> windows,
+                  serving::PredictTiming*)
                -> absl::StatusOr<std::vector<serving::WindowSamples>> {
+      const int running = computing.fetch_add(1) + 1;
+      int seen = max_computing.load();
+      while (running > seen && !max_computing.compare_exchange_weak(seen, running)) {
+      }
+      {
+        absl::MutexLock lock(&mu);
+        threads.push_back(std::this_thread::get_id());
+      }
       if (gate != nullptr) gate->WaitForNotification();
       int agents = 0;
       std::vector<serving::WindowSamples> out;
@@ -42,6 +54,7 @@ struct FakeCompute {
         batches.emplace_back(static_cast<int>(windows.size()), agents);
       }
       calls.fetch_add(1);
+      computing.fetch_sub(1);
       return out;
     };
   }
@@ -257,7 +270,7 @@ TEST(BatcherTest, NoBatchingComputesOneWindowAtATime) {
 TEST(BatcherTest, ComputeErrorReachesEveryItemOfTheBatch) {
   auto batcher = Batcher::Create(
       {.max_batch_agents = 2, .max_queue_delay = absl::Seconds(30)},
-      [](absl::Span<const serving::WindowInput* const>)
+      [](absl::Span<const serving::WindowInput* const>, serving::PredictTiming*)
           -> absl::StatusOr<std::vector<serving::WindowSamples>> {
         return absl::InternalError("boom");
       });
@@ -269,6 +282,93 @@ TEST(BatcherTest, ComputeErrorReachesEveryItemOfTheBatch) {
   b.done.WaitForNotification();
   EXPECT_EQ(a.status.code(), absl::StatusCode::kInternal);
   EXPECT_EQ(b.status.code(), absl::StatusCode::kInternal);
+}
+
+TEST(BatcherTest, InlineComputeRunsALoneItemOnTheCallersThread) {
+  FakeCompute fake;
+  auto batcher = Batcher::Create({.compute_inline = true}, fake.Fn());
+  ASSERT_TRUE(batcher.ok());
+  Result r;
+  ASSERT_TRUE((*batcher)->Submit(Item(3, 7, &r)).ok());
+  // Answered before Submit returned, on this thread.
+  ASSERT_TRUE(r.done.HasBeenNotified());
+  EXPECT_TRUE(r.status.ok());
+  EXPECT_EQ(r.tag, 7);
+  EXPECT_TRUE(r.timing.computed_inline);
+  EXPECT_EQ(r.timing.batch_agents, 3);
+  EXPECT_EQ((*batcher)->InlineComputed(), 1);
+  absl::MutexLock lock(&fake.mu);
+  ASSERT_EQ(fake.threads.size(), 1u);
+  EXPECT_EQ(fake.threads[0], std::this_thread::get_id());
+}
+
+TEST(BatcherTest, InlineComputeHoldsTheSlotSoQueuedWorkWaitsAndBatches) {
+  FakeCompute fake;
+  absl::Notification gate;
+  fake.gate = &gate;
+  auto batcher = Batcher::Create({.compute_inline = true}, fake.Fn());
+  ASSERT_TRUE(batcher.ok());
+  Result first;
+  std::thread caller(
+      [&] { ASSERT_TRUE((*batcher)->Submit(Item(1, 0, &first)).ok()); });
+  while (fake.computing.load() == 0) absl::SleepFor(absl::Milliseconds(1));
+  // The only slot is busy inline: these queue, and the worker may not
+  // start them beside it.
+  std::vector<Result> rest(3);
+  for (int i = 0; i < 3; ++i)
+    ASSERT_TRUE((*batcher)->Submit(Item(2, i + 1, &rest[i])).ok());
+  absl::SleepFor(absl::Milliseconds(20));
+  EXPECT_EQ((*batcher)->QueueDepth(), 3);
+  EXPECT_EQ(fake.calls.load(), 0);
+  gate.Notify();
+  caller.join();
+  for (int i = 0; i < 3; ++i) {
+    rest[i].done.WaitForNotification();
+    EXPECT_TRUE(rest[i].status.ok());
+    EXPECT_EQ(rest[i].tag, i + 1);
+    EXPECT_FALSE(rest[i].timing.computed_inline);
+    // Queued together, computed together.
+    EXPECT_EQ(rest[i].timing.batch_windows, 3);
+  }
+  EXPECT_EQ(fake.max_computing.load(), 1);
+  EXPECT_EQ((*batcher)->InlineComputed(), 1);
+}
+
+TEST(BatcherTest, NoInlineComputeWhenTheBatcherWaitsToFillBatches) {
+  FakeCompute fake;
+  auto batcher = Batcher::Create(
+      {.max_queue_delay = absl::Milliseconds(1), .compute_inline = true},
+      fake.Fn());
+  ASSERT_TRUE(batcher.ok());
+  Result r;
+  ASSERT_TRUE((*batcher)->Submit(Item(1, 5, &r)).ok());
+  r.done.WaitForNotification();
+  EXPECT_TRUE(r.status.ok());
+  EXPECT_FALSE(r.timing.computed_inline);
+  EXPECT_EQ((*batcher)->InlineComputed(), 0);
+}
+
+TEST(BatcherTest, ShutdownWaitsForAnInlineCompute) {
+  FakeCompute fake;
+  absl::Notification gate;
+  fake.gate = &gate;
+  auto batcher = Batcher::Create({.compute_inline = true}, fake.Fn());
+  ASSERT_TRUE(batcher.ok());
+  Result r;
+  std::thread caller(
+      [&] { ASSERT_TRUE((*batcher)->Submit(Item(1, 0, &r)).ok()); });
+  while (fake.computing.load() == 0) absl::SleepFor(absl::Milliseconds(1));
+  absl::Notification shut;
+  std::thread stopper([&] {
+    (*batcher)->Shutdown();
+    shut.Notify();
+  });
+  absl::SleepFor(absl::Milliseconds(20));
+  EXPECT_FALSE(shut.HasBeenNotified());
+  gate.Notify();
+  stopper.join();
+  caller.join();
+  EXPECT_TRUE(r.done.HasBeenNotified());
 }
 
 }  // namespace

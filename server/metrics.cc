@@ -6,6 +6,8 @@
 
 #include <prometheus/text_serializer.h>
 
+#include "absl/strings/str_format.h"
+
 #include "server/status_util.h"
 
 namespace dcm::server {
@@ -29,6 +31,15 @@ const prometheus::Histogram::BucketBoundaries& StageBuckets() {
 }
 
 }  // namespace
+
+std::string ServerTimingValue(const StageSeconds& s) {
+  const auto us = [](double seconds) { return seconds * 1e6; };
+  return absl::StrFormat(
+      "validate=%.3f,queue=%.3f,inputs=%.3f,model=%.3f,outputs=%.3f,"
+      "response=%.3f,total=%.3f,batch_agents=%d,inline=%d",
+      us(s.validate), us(s.queue), us(s.inputs), us(s.model), us(s.outputs),
+      us(s.response), us(s.total), s.batch_agents, s.computed_inline ? 1 : 0);
+}
 
 class Metrics::Collector : public prometheus::Collectable {
  public:

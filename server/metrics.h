@@ -59,7 +59,28 @@ struct StageSeconds {
   double map_lookup = 0.0;
   double inference = 0.0;
   double total = 0.0;
+  // The finer breakdown a Predict reports to a client that asks
+  // (kServerTimingRequestKey): handler start -> queued (validation and
+  // map lookup included), the compute call's parts (serving::PredictTiming),
+  // and filling the response message.
+  double validate = 0.0;
+  double inputs = 0.0;
+  double model = 0.0;
+  double outputs = 0.0;
+  double response = 0.0;
+  int batch_agents = 0;
+  bool computed_inline = false;
 };
+
+// A Predict whose metadata carries this key (any value) gets its
+// StageSeconds back in the trailing metadata kServerTimingKey, as
+// ServerTimingValue formats them.
+inline constexpr char kServerTimingRequestKey[] = "x-dcm-timing";
+inline constexpr char kServerTimingKey[] = "x-dcm-server-timing";
+
+// "validate=U,queue=U,inputs=U,model=U,outputs=U,response=U,total=U,
+// batch_agents=N,inline=0|1" with U in microseconds (3 decimals).
+std::string ServerTimingValue(const StageSeconds& seconds);
 
 class Metrics {
  public:

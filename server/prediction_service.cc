@@ -74,7 +74,8 @@ void PredictionServiceImpl::RunPredict(const dcm::v1::PredictRequest& request,
                                        dcm::v1::PredictResponse* response,
                                        absl::Time deadline,
                                        const std::string& request_id,
-                                       std::function<void(absl::Status)> done) {
+                                       std::function<void(absl::Status)> done,
+                                       StageSeconds* stages_out) {
   const absl::Time start = absl::Now();
   if (!context_->ready.load()) {
     return done(absl::UnavailableError(
@@ -122,10 +123,13 @@ void PredictionServiceImpl::RunPredict(const dcm::v1::PredictRequest& request,
   item.deadline = deadline;
   const bool in_meters = *meters;
   Metrics* const metrics = context_->metrics;
+  const absl::Time validated = absl::Now();
   item.done = [&request, response, request_id, s, in_meters, start, acquired,
-               metrics, done](absl::StatusOr<serving::WindowSamples> samples,
-                              BatchTiming timing) {
+               validated, metrics, stages_out,
+               done](absl::StatusOr<serving::WindowSamples> samples,
+                     BatchTiming timing) {
     if (!samples.ok()) return done(samples.status());
+    const absl::Time answered = absl::Now();
     response->set_scene(request.scene());
     response->set_units(in_meters ? dcm::v1::UNITS_METERS
                                   : dcm::v1::UNITS_PIXELS);
@@ -137,13 +141,22 @@ void PredictionServiceImpl::RunPredict(const dcm::v1::PredictRequest& request,
     response->set_obs_len(s->obs_len);
     response->set_pred_len(s->pred_len);
     FillSamples(request, *samples, &s->scene, in_meters, response);
+    const absl::Time filled = absl::Now();
     StageSeconds stages;
     stages.map_lookup = Seconds(start, acquired);
     stages.queue = timing.queue_seconds;
     stages.inference = timing.inference_seconds;
-    stages.total = Seconds(start, absl::Now());
+    stages.total = Seconds(start, filled);
+    stages.validate = Seconds(start, validated);
+    stages.inputs = timing.compute.inputs;
+    stages.model = timing.compute.model;
+    stages.outputs = timing.compute.outputs;
+    stages.response = Seconds(answered, filled);
+    stages.batch_agents = timing.batch_agents;
+    stages.computed_inline = timing.computed_inline;
     metrics->ObserveStages(
         {s->scene.name, s->weights_version, s->map_version}, stages);
+    if (stages_out != nullptr) *stages_out = stages;
     done(absl::OkStatus());
   };
   const absl::Status queued = context_->batcher->Submit(std::move(item));
@@ -184,10 +197,18 @@ grpc::ServerUnaryReactor* PredictionServiceImpl::Predict(
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   const absl::Time start = absl::Now();
   const std::string request_id = RequestId(request->request_id());
+  // The caller asked for the server's stage times (dcm-bench serve).
+  std::shared_ptr<StageSeconds> stages;
+  if (context->client_metadata().count(kServerTimingRequestKey) > 0)
+    stages = std::make_shared<StageSeconds>();
   RunPredict(*request, response, DeadlineOf(context), request_id,
-             [this, reactor, request, response, request_id,
-              start](absl::Status status) {
+             [this, context, reactor, request, response, request_id, start,
+              stages](absl::Status status) {
                if (status.ok()) response->set_request_id(request_id);
+               if (status.ok() && stages != nullptr && stages->total > 0) {
+                 context->AddTrailingMetadata(kServerTimingKey,
+                                              ServerTimingValue(*stages));
+               }
                const grpc::Status g = ToGrpcStatus(status);
                context_->metrics->RecordRequest("Predict", g.error_code());
                LogRpc(*log_, request_id, "Predict",
@@ -197,7 +218,8 @@ grpc::ServerUnaryReactor* PredictionServiceImpl::Predict(
                                    response->map_version()),
                       g, start);
                reactor->Finish(g);
-             });
+             },
+             stages.get());
   return reactor;
 }
 

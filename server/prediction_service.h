@@ -39,11 +39,13 @@ class PredictionServiceImpl final
   // Validates `request`, predicts it (through the batcher, or the fallback)
   // and fills `response`; then calls `done` exactly once, possibly before
   // returning, possibly from a batcher thread. `request` and `response` must
-  // stay alive until `done` runs.
+  // stay alive until `done` runs. `stages`, when not null, is filled
+  // before `done` runs on success (and must outlive it too).
   void RunPredict(const dcm::v1::PredictRequest& request,
                   dcm::v1::PredictResponse* response, absl::Time deadline,
                   const std::string& request_id,
-                  std::function<void(absl::Status)> done);
+                  std::function<void(absl::Status)> done,
+                  StageSeconds* stages = nullptr);
 
   ServiceContext* context() const { return context_; }
 

@@ -153,8 +153,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Create(ServerOptions options) {
   ASSIGN_OR_RETURN(
       s.batcher,
       Batcher::Create(batcher_options,
-                      [](absl::Span<const serving::WindowInput* const> w) {
-                        return serving::PredictWindows(w);
+                      [](absl::Span<const serving::WindowInput* const> w,
+                         serving::PredictTiming* timing) {
+                        return serving::PredictWindows(w, timing);
                       }));
 
   s.context.manager = s.manager.get();

@@ -11,18 +11,22 @@
 #include <spdlog/spdlog.h>
 
 #include "absl/strings/str_split.h"
+#include "common/allocator.h"
 #include "common/file.h"
 #include "common/shard.h"
 #include "server/auth.h"
+#include "server/idle_spin.h"
 #include "server/server.h"
 
 int main(int argc, char** argv) {
+  const std::string allocator = dcm::TuneAllocatorForTensors();
   CLI::App app{"dcm-server: the Deep Context Maps prediction service (gRPC)"};
   dcm::server::ServerOptions o;
   std::string port_file, metrics_port_file, admin_token_file, scenes, shard, log_level = "info";
   double poll_interval_s = 5.0, drain_grace_s = 1.0, shutdown_timeout_s = 10.0;
-  int max_queue_delay_us = 500;
-  bool no_batching = false, no_inotify = false;
+  int max_queue_delay_us = 0;
+  bool no_batching = false, no_inotify = false, no_inline_compute = false,
+       idle_spin = false;
   app.add_option("--store", o.store_root, "Checkpoint store root")->required();
   app.add_option("--address", o.address, "gRPC address (port 0 = pick one)")
       ->capture_default_str();
@@ -55,6 +59,11 @@ int main(int argc, char** argv) {
                  "Windows queued at most (then RESOURCE_EXHAUSTED)")
       ->capture_default_str();
   app.add_flag("--no-batching", no_batching, "One window per batch, no wait");
+  app.add_flag("--no-inline-compute", no_inline_compute,
+               "Hand every window to a batch thread, even when one is idle");
+  app.add_flag("--idle-spin", idle_spin,
+               "Keep every CPU of this process busy with a lowest-priority "
+               "spinner (dedicated cores only: costs a whole CPU each)");
   app.add_option("--max-agents", o.limits.max_agents, "Agents per request")
       ->capture_default_str();
   app.add_option("--max-samples", o.limits.max_samples, "Samples per agent")
@@ -132,6 +141,7 @@ int main(int argc, char** argv) {
   o.manager.use_inotify = !no_inotify;
   o.batcher.max_queue_delay = absl::Microseconds(max_queue_delay_us);
   o.batcher.batching = !no_batching;
+  o.batcher.compute_inline = !no_inline_compute;
   o.drain_grace = absl::Seconds(drain_grace_s);
   o.shutdown_timeout = absl::Seconds(shutdown_timeout_s);
   std::set<std::string> only;
@@ -173,8 +183,8 @@ int main(int argc, char** argv) {
         port_file, std::to_string((*server)->port()) + "\n");
     if (!written.ok()) return fail("--port-file: " + std::string(written.message()));
   }
-  spdlog::get("server") ? spdlog::get("server")->info("listening on {}", address)
-                        : spdlog::info("listening on {}", address);
+  spdlog::get("server") ? spdlog::get("server")->info("listening on {} ({})", address, allocator)
+                        : spdlog::info("listening on {} ({})", address, allocator);
   std::printf("listening on %s\n", address.c_str());
   if ((*server)->metrics_port() != 0)
     std::printf("metrics on %s:%d/metrics\n",
@@ -182,9 +192,18 @@ int main(int argc, char** argv) {
                 (*server)->metrics_port());
   std::fflush(stdout);
 
+  std::unique_ptr<dcm::server::IdleSpinners> spinners;
+  if (idle_spin) {
+    auto started = dcm::server::IdleSpinners::Start();
+    if (!started.ok()) return fail("--idle-spin: " + std::string(started.status().message()));
+    spinners = *std::move(started);
+    spdlog::info("idle spinners on {} CPUs", spinners->count());
+  }
+
   int signal_number = 0;
   sigwait(&signals, &signal_number);
   spdlog::info("signal {}: shutting down", signal_number);
+  spinners.reset();
   (*server)->Shutdown();
   return 0;
 }

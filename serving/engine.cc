@@ -11,6 +11,8 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "common/status.h"
 #include "predictor/context_maps.h"
 #include "predictor/deep_context_model.h"
@@ -172,7 +174,8 @@ absl::StatusOr<std::array<int64_t, 3>> EncodeImageToMapFile(
 }
 
 absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
-    absl::Span<const WindowInput* const> windows) {
+    absl::Span<const WindowInput* const> windows, PredictTiming* timing) {
+  const absl::Time start = absl::Now();
   if (windows.empty()) return std::vector<WindowSamples>{};
   for (const WindowInput* w : windows) {
     if (w == nullptr || w->servable == nullptr ||
@@ -200,9 +203,16 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
       // Different K per window: predict them apart (K is one loop bound).
       std::vector<WindowSamples> out;
       for (const WindowInput* one : windows) {
+        PredictTiming one_timing;
         ASSIGN_OR_RETURN(std::vector<WindowSamples> r,
-                         PredictWindows(absl::MakeConstSpan(&one, 1)));
+                         PredictWindows(absl::MakeConstSpan(&one, 1),
+                                        &one_timing));
         out.push_back(std::move(r[0]));
+        if (timing != nullptr) {
+          timing->inputs += one_timing.inputs;
+          timing->model += one_timing.model;
+          timing->outputs += one_timing.outputs;
+        }
       }
       return out;
     }
@@ -281,6 +291,7 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
                                       config, torch::cat(noise, 1));
     predictor::TrajectoryGenerator generator = weights.rep().model->generator();
     const torch::Tensor last = batch.obs_abs.select(0, obs - 1);
+    const absl::Time model_start = absl::Now();
     // All k samples in one batched pass (the encoder runs once).
     const torch::Tensor result =
         (torch::cumsum(generator->ForwardSamples(
@@ -289,6 +300,11 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
          last.unsqueeze(0).unsqueeze(0))
             .to(torch::kDouble)
             .contiguous();  // [K, P, B, 2]
+    const absl::Time model_end = absl::Now();
+    if (timing != nullptr) {
+      timing->inputs = absl::ToDoubleSeconds(model_start - start);
+      timing->model = absl::ToDoubleSeconds(model_end - model_start);
+    }
     const double* r = result.data_ptr<double>();
     out.resize(s);
     for (int64_t w = 0; w < s; ++w) {
@@ -303,6 +319,8 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
             ws[i][a - begin][t] = Point2{p[0], p[1]};
           }
     }
+    if (timing != nullptr)
+      timing->outputs = absl::ToDoubleSeconds(absl::Now() - model_end);
     return absl::OkStatus();
   }));
   return out;

@@ -117,9 +117,11 @@ absl::Status WarmUp(const std::shared_ptr<const Servable>& servable);
 // validated (point counts, finite coordinates; INVALID_ARGUMENT otherwise).
 // A window of weights with maps needs servable->map. Noise: see the top of
 // this file. Returns one WindowSamples per window, in order.
+// `timing`, when not null, gets where the call's time went.
 // Thread-safe: several threads may predict on the same weights at once.
 absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
-    absl::Span<const WindowInput* const> windows);
+    absl::Span<const WindowInput* const> windows,
+    PredictTiming* timing = nullptr);
 
 }  // namespace dcm::serving
 

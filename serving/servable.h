@@ -60,6 +60,13 @@ struct WindowInput {
 // samples[k][b] = pred_len points of agent b in sample k, pixels.
 using WindowSamples = std::vector<std::vector<std::vector<Point2>>>;
 
+// Where the time of one PredictWindows call went (seconds, wall clock).
+struct PredictTiming {
+  double inputs = 0.0;   // checks, input tensors, noise
+  double model = 0.0;    // the generator's forward over every sample
+  double outputs = 0.0;  // the result tensor to WindowSamples
+};
+
 }  // namespace dcm::serving
 
 #endif  // DCM_SERVING_SERVABLE_H_
