@@ -20,6 +20,10 @@ add_library(dcm_bench
   histogram.cc
   load_generator.cc
   serve_bench.cc
+  serve_common.cc
+  serve_load.cc
+  server_timing.cc
+  cpu_affinity.cc
 )
 add_library(dcm::bench ALIAS dcm_bench)
 target_include_directories(dcm_bench PUBLIC ${PROJECT_SOURCE_DIR})
@@ -32,8 +36,8 @@ add_executable(dcm-bench bench_main.cc)
 target_link_libraries(dcm-bench PRIVATE dcm::bench CLI11::CLI11)
 
 if(DCM_BUILD_TESTS)
-  # The histogram alone: no LibTorch or gRPC in this test binary.
+  # The histogram and the timing breakdown: no LibTorch or gRPC here.
   dcm_add_test(NAME bench_test
-    SOURCES histogram_test.cc histogram.cc
-    DEPS)
+    SOURCES histogram_test.cc histogram.cc server_timing_test.cc server_timing.cc
+    DEPS absl::strings absl::str_format)
 endif()

@@ -9,8 +9,10 @@
 #include "bench/model_bench.h"
 #include "bench/predict_bench.h"
 #include "bench/serve_bench.h"
+#include "common/allocator.h"
 
 int main(int argc, char** argv) {
+  const std::string allocator = dcm::TuneAllocatorForTensors();
   CLI::App app{"dcm-bench: benchmarks"};
   app.require_subcommand(1);
   dcm::bench::ModelBenchOptions model;
@@ -62,6 +64,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
 
   dcm::bench::PredictBenchOptions predict;
+  predict.allocator = allocator;
   CLI::App* predict_cmd = app.add_subcommand(
       "predict",
       "Where serving::PredictWindows spends its time (paper config, no gRPC)");
@@ -74,6 +77,11 @@ int main(int argc, char** argv) {
   predict_cmd->add_option("--threads", predict.threads, "LibTorch threads")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  predict_cmd->add_option("--gap-ms", predict.gap_ms,
+                          "Idle milliseconds before each timed call")
+      ->capture_default_str();
+  predict_cmd->add_flag("--gap-spin", predict.gap_spin,
+                        "Busy-wait the gap instead of sleeping");
   predict_cmd->add_option("--samples", predict.samples, "Samples per agent")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -113,6 +121,16 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   serve_cmd->add_option("--agents", serve.agents, "Agents per request")
       ->delimiter(',')
+      ->capture_default_str();
+  serve_cmd->add_option("--placements", serve.placements,
+                        "CPU placements: pinned,shared")
+      ->delimiter(',')
+      ->capture_default_str();
+  serve_cmd->add_option("--server-cpus", serve.server_cpus,
+                        "CPUs of dcm-server when pinned (e.g. 1 or 1-3)")
+      ->capture_default_str();
+  serve_cmd->add_option("--client-cpus", serve.client_cpus,
+                        "CPUs of this load generator when pinned")
       ->capture_default_str();
   serve_cmd->add_option("--batching", serve.batching, "Server modes: on,off")
       ->delimiter(',')

@@ -1,5 +1,7 @@
 #include "bench/load_generator.h"
 
+#include <sys/prctl.h>
+
 #include <atomic>
 #include <chrono>
 #include <thread>
@@ -13,6 +15,7 @@ using Clock = std::chrono::steady_clock;
 
 struct Call {
   Clock::time_point scheduled;
+  Clock::time_point sent;
   grpc::ClientContext context;
   v1::PredictResponse response;
   grpc::Status status;
@@ -68,9 +71,18 @@ LoadResult RunOpenLoop(const std::shared_ptr<grpc::Channel>& channel,
         ++result.ok;
       }
       ++result.codes[GrpcCodeName(code)];
-      result.completions.push_back({seconds(call->scheduled), seconds(now),
-                                    code, call->response.map_version(),
-                                    call->response.weights_version()});
+      Completion completion{seconds(call->scheduled), seconds(call->sent),
+                            seconds(now), code, call->response.map_version(),
+                            call->response.weights_version(), std::nullopt};
+      if (code == 0 && spec.server_timing) {
+        const auto& trailers = call->context.GetServerTrailingMetadata();
+        const auto it = trailers.find("x-dcm-server-timing");
+        if (it != trailers.end()) {
+          completion.server = ParseServerTiming(
+              std::string_view(it->second.data(), it->second.size()));
+        }
+      }
+      result.completions.push_back(completion);
       result.elapsed_s = seconds(now);
       in_flight.fetch_sub(1);
       if (sending_done.load() && in_flight.load() == 0) shutdown_once();
@@ -78,6 +90,7 @@ LoadResult RunOpenLoop(const std::shared_ptr<grpc::Channel>& channel,
   });
 
   // The sender: this thread, on the fixed timeline.
+  prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
   int64_t overload = 0;
   for (int64_t i = 0; i < total; ++i) {
     const Clock::time_point scheduled = t0 + i * interval;
@@ -94,9 +107,11 @@ LoadResult RunOpenLoop(const std::shared_ptr<grpc::Channel>& channel,
     // gRPC deadlines are system_clock times.
     call->context.set_deadline(std::chrono::system_clock::now() +
                                (scheduled + deadline - Clock::now()));
+    if (spec.server_timing) call->context.AddMetadata("x-dcm-timing", "1");
     call->rpc = stub->PrepareAsyncPredict(
         &call->context, spec.requests[i % spec.requests.size()], &cq);
     in_flight.fetch_add(1);
+    call->sent = Clock::now();
     call->rpc->StartCall();
     Call* raw = call.release();
     raw->rpc->Finish(&raw->response, &raw->status, raw);

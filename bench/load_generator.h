@@ -3,7 +3,9 @@
 // t0 + i / rate), asynchronously (CompletionQueue), so any number may be in
 // flight; each latency is measured from the request's *scheduled* send time.
 // When the sender or the server falls behind, the queueing delay is counted
-// instead of hidden (no coordinated omission).
+// instead of hidden (no coordinated omission). The sending thread's timer
+// slack is set to 1 us (Linux' default 50 us would add itself to every
+// latency).
 #ifndef DCM_BENCH_LOAD_GENERATOR_H_
 #define DCM_BENCH_LOAD_GENERATOR_H_
 
@@ -13,10 +15,12 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "bench/histogram.h"
+#include "bench/server_timing.h"
 #include "dcm/v1/dcm.grpc.pb.h"
 
 namespace dcm::bench {
@@ -33,16 +37,21 @@ struct LoadSpec {
   // and counted as "CLIENT_OVERLOAD" (so a stuck server cannot exhaust the
   // client's memory). Large by default: open loop.
   int max_in_flight = 50000;
+  // Ask the server for its stage times (x-dcm-timing); they arrive in each
+  // Completion's `server`.
+  bool server_timing = false;
 };
 
 // One completed request.
 struct Completion {
   // Seconds since the run's t0.
   double scheduled_s = 0;
+  double sent_s = 0;  // when StartCall ran
   double completed_s = 0;
   int code = 0;  // grpc::StatusCode
   int64_t map_version = 0;
   int64_t weights_version = 0;
+  std::optional<ServerTiming> server;  // OK responses with server timing
 };
 
 struct LoadResult {

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <thread>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -222,6 +223,16 @@ absl::Status RunPredictBench(const PredictBenchOptions& options) {
   if (options.callgrind) DCM_CALLGRIND_TOGGLE();
   for (int r = 0; r < options.reps; ++r) {
     for (Case& c : cases) {
+      if (options.gap_ms > 0) {
+        const auto gap = std::chrono::duration<double, std::milli>(options.gap_ms);
+        if (options.gap_spin) {
+          const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(gap);
+          while (Clock::now() < until) {
+          }
+        } else {
+          std::this_thread::sleep_for(gap);
+        }
+      }
       const auto t0 = Clock::now();
       absl::StatusOr<std::vector<serving::WindowSamples>> out =
           serving::PredictWindows(absl::MakeConstSpan(c.ptrs));
@@ -232,9 +243,11 @@ absl::Status RunPredictBench(const PredictBenchOptions& options) {
   }
   if (options.callgrind) DCM_CALLGRIND_TOGGLE();
   std::printf("PredictWindows, paper config, %lldx%lld map, %d thread(s), %d "
-              "sample(s), %d calls per case (interleaved)\n",
+              "sample(s), %d calls per case (interleaved), %.1f ms idle before "
+              "each\n",
               static_cast<long long>(kHeight), static_cast<long long>(kWidth),
-              options.threads, options.samples, options.reps);
+              options.threads, options.samples, options.reps, options.gap_ms);
+  if (!options.allocator.empty()) std::printf("%s\n", options.allocator.c_str());
   std::printf("%-8s %8s %10s %10s %10s %14s\n", "case", "agents", "p50 ms",
               "p10 ms", "p90 ms", "agents/s @p50");
   for (const Case& c : cases) {

@@ -22,6 +22,11 @@ struct PredictBenchOptions {
   // LibTorch intra-op threads.
   int threads = 1;
   int samples = 1;
+  // Sleep this long before each timed call (0 = back to back): a server at
+  // light load predicts after idle gaps, with whatever the caches kept.
+  double gap_ms = 0;
+  // Busy-wait the gap instead of sleeping (the CPU stays in this process).
+  bool gap_spin = false;
   // Print the top ops by self CPU time per case (LibTorch legacy profiler,
   // `reps` extra calls per case).
   bool profile = false;
@@ -31,6 +36,8 @@ struct PredictBenchOptions {
   // Write every predicted point of the first call of each case here (text,
   // one "case sample agent step x y" line per point) to compare builds.
   std::string dump_path;
+  // How this process allocates (common/allocator.h), for the printed header.
+  std::string allocator;
 };
 
 absl::Status RunPredictBench(const PredictBenchOptions& options);

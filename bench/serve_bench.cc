@@ -18,7 +18,10 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "bench/cpu_affinity.h"
 #include "bench/load_generator.h"
+#include "bench/serve_common.h"
+#include "bench/serve_load.h"
 #include "bench/publish_random.h"
 #include "bench/server_process.h"
 #include "client/client.h"
@@ -32,318 +35,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
-
-double Ms(uint64_t ns) { return static_cast<double>(ns) / 1e6; }
-
-// dcm-server on `store` (logs at warn level), waited for until it serves.
-absl::StatusOr<std::unique_ptr<ServerProcess>> StartServer(
-    const std::string& bin, const std::string& store,
-    std::vector<std::string> extra, const std::string& log_prefix,
-    double timeout_s) {
-  extra.insert(extra.begin(), {"--log-level", "warn"});
-  return ServerProcess::Start({.binary = bin,
-                               .store = store,
-                               .log_prefix = log_prefix,
-                               .flags = std::move(extra)},
-                              absl::Seconds(timeout_s));
-}
-
-absl::StatusOr<std::unique_ptr<client::Client>> ClientFor(
-    const std::string& address) {
-  client::ClientOptions options;
-  options.address = address;
-  options.deadline = absl::Seconds(30);
-  return client::Client::Create(options);
-}
-
-// Waits until health "scene/<scene>" is SERVING.
-absl::Status WaitSceneServing(client::Client& c, const std::string& scene,
-                              double timeout_s) {
-  const auto start = Clock::now();
-  absl::Status last;
-  while (std::chrono::duration<double>(Clock::now() - start).count() <
-         timeout_s) {
-    auto s = c.HealthCheck("scene/" + scene);
-    if (s.ok() && *s == ::grpc::health::v1::HealthCheckResponse::SERVING) {
-      return absl::OkStatus();
-    }
-    last = s.status();
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return absl::DeadlineExceededError(
-      absl::StrCat("scene ", scene, " not SERVING: ", last.ToString()));
-}
-
-// `variants` requests of `agents` agents each: walks of obs_len points at
-// 2-10 px per step inside a height x width scene.
-std::vector<v1::PredictRequest> MakeRequests(const std::string& scene,
-                                             int agents, int obs_len,
-                                             int height, int width, int samples,
-                                             int variants, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> ux(60, width - 60), uy(60, height - 60),
-      speed(2, 10), angle(0, 2 * M_PI);
-  std::normal_distribution<double> noise(0, 0.3);
-  std::vector<v1::PredictRequest> out;
-  for (int v = 0; v < variants; ++v) {
-    v1::PredictRequest r;
-    r.set_scene(scene);
-    r.set_units(v1::UNITS_PIXELS);
-    r.set_num_samples(samples);
-    for (int a = 0; a < agents; ++a) {
-      v1::AgentTrack* t = r.add_agents();
-      t->set_id(absl::StrCat("a", a));
-      double x = ux(rng), y = uy(rng);
-      const double s = speed(rng), th = angle(rng);
-      for (int i = 0; i < obs_len; ++i) {
-        v1::Point* p = t->add_observed();
-        p->set_x(std::clamp(x, 1.0, width - 2.0));
-        p->set_y(std::clamp(y, 1.0, height - 2.0));
-        x += s * std::cos(th) + noise(rng);
-        y += s * std::sin(th) + noise(rng);
-      }
-    }
-    out.push_back(std::move(r));
-  }
-  return out;
-}
-
-// Sums of the server's stage histograms (seconds) and batch sizes, from
-// its /metrics text; differences of two scrapes give one run's means.
-struct ServerCounters {
-  std::map<std::string, double> stage_sum, stage_count;
-  double batch_sum = 0, batch_count = 0;
-};
-
-ServerCounters ParseCounters(const std::string& text) {
-  ServerCounters c;
-  for (absl::string_view line : absl::StrSplit(text, '\n')) {
-    const bool is_sum = absl::StartsWith(line, "dcm_stage_seconds_sum{");
-    const bool is_count = absl::StartsWith(line, "dcm_stage_seconds_count{");
-    const size_t space = line.rfind(' ');
-    if (space == absl::string_view::npos) continue;
-    double value = 0;
-    if (!absl::SimpleAtod(line.substr(space + 1), &value)) continue;
-    if (is_sum || is_count) {
-      const size_t at = line.find("stage=\"");
-      if (at == absl::string_view::npos) continue;
-      const size_t end = line.find('"', at + 7);
-      const std::string stage(line.substr(at + 7, end - at - 7));
-      (is_sum ? c.stage_sum : c.stage_count)[stage] += value;
-    } else if (absl::StartsWith(line, "dcm_batch_agents_sum")) {
-      c.batch_sum += value;
-    } else if (absl::StartsWith(line, "dcm_batch_agents_count")) {
-      c.batch_count += value;
-    }
-  }
-  return c;
-}
-
-ServerCounters Scrape(const std::string& metrics_address) {
-  if (metrics_address.empty()) return {};
-  auto text = client::FetchMetrics(metrics_address);
-  return text.ok() ? ParseCounters(*text) : ServerCounters{};
-}
-
-// Mean stage times (ms) and batch size between two scrapes.
-nlohmann::json StageMeans(const ServerCounters& before,
-                          const ServerCounters& after) {
-  nlohmann::json j = nlohmann::json::object();
-  for (const auto& [stage, sum] : after.stage_sum) {
-    const double n = after.stage_count.at(stage) -
-                     (before.stage_count.count(stage) ? before.stage_count.at(stage) : 0);
-    const double s =
-        sum - (before.stage_sum.count(stage) ? before.stage_sum.at(stage) : 0);
-    if (n > 0) j[stage + "_ms"] = 1000 * s / n;
-  }
-  const double bn = after.batch_count - before.batch_count;
-  if (bn > 0) j["batch_agents_mean"] = (after.batch_sum - before.batch_sum) / bn;
-  return j;
-}
-
-std::string StageCell(const nlohmann::json& s) {
-  const auto get = [&](const char* k) {
-    return s.contains(k) ? absl::StrFormat("%.3f", s[k].get<double>())
-                         : std::string("-");
-  };
-  return absl::StrCat(get("queue_ms"), " / ", get("map_lookup_ms"), " / ",
-                      get("inference_ms"), " / ", get("total_ms"));
-}
-
-std::string CodesCell(const std::map<std::string, int64_t>& codes) {
-  std::vector<std::string> parts;
-  for (const auto& [name, n] : codes) {
-    if (name != "OK") parts.push_back(absl::StrCat(name, " ", n));
-  }
-  return parts.empty() ? "0" : absl::StrJoin(parts, ", ");
-}
-
-nlohmann::json LatencyJson(const LatencyHistogram& h) {
-  return {{"count", h.count()},
-          {"p50_ms", Ms(h.Quantile(0.5))},
-          {"p90_ms", Ms(h.Quantile(0.9))},
-          {"p99_ms", Ms(h.Quantile(0.99))},
-          {"p999_ms", Ms(h.Quantile(0.999))},
-          {"max_ms", Ms(h.max())},
-          {"mean_ms", h.mean() / 1e6}};
-}
-
-std::string ServerBinary(const ServeBenchOptions& o) {
-  if (!o.server_bin.empty()) return o.server_bin;
-  std::error_code ec;
-  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  return (self.parent_path() / "dcm-server").string();
-}
-
-predictor::ModelConfig ConfigNamed(const std::string& name) {
-  predictor::ModelConfig c;  // "paper": the default config
-  if (name == "tiny") {
-    c.resnet_base_width = 8;
-    c.pool_hidden = 64;
-    c.mlp_dim = 32;
-  }
-  return c;
-}
-
-RandomScene SceneOf(const std::string& name, int height, int width) {
-  RandomScene s;
-  s.name = name;
-  s.height = height;
-  s.width = width;
-  s.scale = 25;
-  s.world_from_pixel = std::array<double, 9>{0.04, 0, 0, 0, 0.04, 0, 0, 0, 1};
-  return s;
-}
-
-// Everything measured, as JSON and Markdown rows.
-struct Report {
-  nlohmann::json json = {{"latency", nlohmann::json::array()},
-                         {"throughput", nlohmann::json::array()},
-                         {"reload", nlohmann::json::array()},
-                         {"memory", nlohmann::json::object()}};
-  std::string latency_rows, throughput_rows, reload_rows, memory_rows;
-};
-
-// One load run with a warm-up first; returns the result and the server's
-// stage means during the measured part.
-struct MeasuredRun {
-  LoadResult load;
-  nlohmann::json stages;
-};
-
-MeasuredRun Measure(const std::shared_ptr<grpc::Channel>& channel,
-                    const std::string& metrics_address, LoadSpec spec,
-                    double warmup_s) {
-  if (warmup_s > 0) {
-    LoadSpec warm = spec;
-    warm.duration_s = warmup_s;
-    RunOpenLoop(channel, warm);
-  }
-  const ServerCounters before = Scrape(metrics_address);
-  MeasuredRun run;
-  run.load = RunOpenLoop(channel, spec);
-  run.stages = StageMeans(before, Scrape(metrics_address));
-  return run;
-}
-
-// Latency and throughput phases against one server.
-absl::Status RunLoadPhases(const ServeBenchOptions& o, const std::string& mode,
-                           const std::string& address,
-                           const std::string& metrics_address, Report& report) {
-  ASSIGN_OR_RETURN(auto c, ClientFor(address));
-  ASSIGN_OR_RETURN(const v1::GetStatusResponse status, c->GetStatus());
-  const int obs_len = status.obs_len();
-  auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
-  for (int agents : o.agents) {
-    LoadSpec spec;
-    spec.rate = std::min(o.latency_rate, o.latency_agent_rate / agents);
-    spec.duration_s = o.duration_s;
-    spec.requests = MakeRequests(o.scene, agents, obs_len, o.height, o.width,
-                                 o.samples, 64, 7 + agents);
-    MeasuredRun run = Measure(channel, metrics_address, spec, o.warmup_s);
-    const LatencyHistogram& h = run.load.latency;
-    absl::StrAppend(
-        &report.latency_rows,
-        absl::StrFormat("| %s | %d | %.0f | %.3f | %.3f | %.3f | %.3f | %.3f | "
-                        "%s | %s | %s |\n",
-                        mode, agents, spec.rate, Ms(h.Quantile(0.5)),
-                        Ms(h.Quantile(0.9)), Ms(h.Quantile(0.99)),
-                        Ms(h.Quantile(0.999)), h.mean() / 1e6,
-                        CodesCell(run.load.codes), StageCell(run.stages),
-                        run.stages.contains("batch_agents_mean")
-                            ? absl::StrFormat(
-                                  "%.1f", run.stages["batch_agents_mean"]
-                                              .get<double>())
-                            : "-"));
-    report.json["latency"].push_back({{"batching", mode},
-                                      {"agents", agents},
-                                      {"rate_rps", spec.rate},
-                                      {"duration_s", spec.duration_s},
-                                      {"latency", LatencyJson(h)},
-                                      {"codes", run.load.codes},
-                                      {"server_stages", run.stages}});
-    std::fprintf(stderr, "latency %s agents=%d: p50 %.3f ms p99 %.3f ms\n",
-                 mode.c_str(), agents, Ms(h.Quantile(0.5)),
-                 Ms(h.Quantile(0.99)));
-  }
-  for (int agents : o.agents) {
-    const auto requests = MakeRequests(o.scene, agents, obs_len, o.height,
-                                       o.width, o.samples, 64, 11 + agents);
-    bool first = true;
-    for (double agent_rate : o.agent_rates) {
-      LoadSpec spec;
-      spec.rate = agent_rate / agents;
-      if (spec.rate < 1) continue;
-      spec.duration_s = o.duration_s;
-      spec.requests = requests;
-      MeasuredRun run =
-          Measure(channel, metrics_address, spec, first ? o.warmup_s : 0);
-      first = false;
-      const LoadResult& r = run.load;
-      const double window = std::max(o.duration_s, r.elapsed_s);
-      const double achieved_agents = r.ok * agents / window;
-      const int64_t errors = r.scheduled - r.ok;
-      const bool saturated = achieved_agents < 0.95 * agent_rate ||
-                             errors > 0.01 * r.scheduled;
-      const LatencyHistogram& h = r.latency;
-      absl::StrAppend(
-          &report.throughput_rows,
-          absl::StrFormat("| %s | %d | %.0f | %.0f | %.0f | %.3f | %.3f | %.3f "
-                          "| %s | %s | %s |%s\n",
-                          mode, agents, agent_rate, achieved_agents,
-                          r.ok / window, Ms(h.Quantile(0.5)),
-                          Ms(h.Quantile(0.99)), Ms(h.Quantile(0.999)),
-                          CodesCell(r.codes), StageCell(run.stages),
-                          run.stages.contains("batch_agents_mean")
-                              ? absl::StrFormat(
-                                    "%.1f", run.stages["batch_agents_mean"]
-                                                .get<double>())
-                              : "-",
-                          saturated ? " saturated |" : " |"));
-      report.json["throughput"].push_back(
-          {{"batching", mode},
-           {"agents", agents},
-           {"offered_agents_per_s", agent_rate},
-           {"offered_rps", spec.rate},
-           {"achieved_agents_per_s", achieved_agents},
-           {"achieved_rps", r.ok / window},
-           {"elapsed_s", r.elapsed_s},
-           {"max_send_lag_s", r.max_send_lag_s},
-           {"latency", LatencyJson(h)},
-           {"codes", r.codes},
-           {"saturated", saturated},
-           {"server_stages", run.stages}});
-      std::fprintf(stderr,
-                   "throughput %s agents=%d offered %.0f/s: achieved %.0f "
-                   "agent/s, p99 %.2f ms, errors %lld%s\n",
-                   mode.c_str(), agents, agent_rate, achieved_agents,
-                   Ms(h.Quantile(0.99)), static_cast<long long>(errors),
-                   saturated ? " (saturated)" : "");
-      if (saturated) break;
-    }
-  }
-  return absl::OkStatus();
-}
 
 // Publishes the model in model_dir again every publish_every_s seconds while
 // under load; measures publish-to-first-response and p99 during reloads.
@@ -584,8 +275,28 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
                    std::chrono::duration<double>(Clock::now() - t0).count()}};
   }
 
+  ASSIGN_OR_RETURN(const std::vector<int> all_cpus, ParseCpuList(""));
+  ASSIGN_OR_RETURN(const std::vector<int> server_cpus, ParseCpuList(o.server_cpus));
+  ASSIGN_OR_RETURN(const std::vector<int> client_cpus, ParseCpuList(o.client_cpus));
+  for (const std::string& placement : o.placements) {
+    if (placement != "pinned" && placement != "shared")
+      return absl::InvalidArgumentError("--placements: pinned or shared");
+  }
+  // Places this process and `server_pid` (0 = none) for `placement`.
+  const auto place = [&](const std::string& placement,
+                         pid_t server_pid) -> absl::Status {
+    const bool pinned = placement == "pinned";
+    RETURN_IF_ERROR(PinProcess(0, pinned ? client_cpus : all_cpus));
+    if (server_pid > 0)
+      RETURN_IF_ERROR(PinProcess(server_pid, pinned ? server_cpus : all_cpus));
+    return absl::OkStatus();
+  };
   if (!own_servers) {
-    RETURN_IF_ERROR(RunLoadPhases(o, "external", o.address, "", report));
+    for (const std::string& placement : o.placements) {
+      RETURN_IF_ERROR(place(placement, 0));
+      RETURN_IF_ERROR(RunLoadPhases(o, "external", placement, o.address, "", report));
+    }
+    RETURN_IF_ERROR(PinProcess(0, all_cpus));
   } else {
     for (const std::string& mode : o.batching) {
       if (mode != "on" && mode != "off") {
@@ -604,8 +315,12 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
       std::fprintf(stderr, "server (batching %s) on %s, metrics %s\n",
                    mode.c_str(), server->address().c_str(),
                    server->metrics_address().c_str());
-      RETURN_IF_ERROR(RunLoadPhases(o, mode, server->address(),
-                                    server->metrics_address(), report));
+      for (const std::string& placement : o.placements) {
+        RETURN_IF_ERROR(place(placement, server->pid()));
+        RETURN_IF_ERROR(RunLoadPhases(o, mode, placement, server->address(),
+                                      server->metrics_address(), report));
+      }
+      RETURN_IF_ERROR(place("shared", server->pid()));
       if (mode == "on" && o.publish_every_s > 0) {
         RETURN_IF_ERROR(RunReloadPhase(o, model_dir, store, server->address(),
                                        server->metrics_address(), report));
@@ -664,11 +379,28 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
   // Targets.
   std::string targets;
   {
-    double p50_10 = -1;
+    // The issue-16 latency targets, from the batching-on (or external)
+    // rows: pinned for the end-to-end ones, shared for the shared-core p99.
+    double p50_10 = -1, p99_10 = -1, p50_1 = -1, p99_shared = -1;
     for (const auto& l : report.json["latency"]) {
-      if (l["agents"] == 10 && (l["batching"] == "on" || l["batching"] == "external")) {
-        p50_10 = l["latency"]["p50_ms"];
+      if (l["batching"] != "on" && l["batching"] != "external") continue;
+      const double p50 = l["latency"]["p50_ms"], p99 = l["latency"]["p99_ms"];
+      if (l["placement"] == "pinned" && l["agents"] == 10) {
+        p50_10 = p50;
+        p99_10 = p99;
       }
+      if (l["placement"] == "pinned" && l["agents"] == 1) p50_1 = p50;
+      if (l["placement"] == "shared" && l["agents"] == 10) p99_shared = p99;
+    }
+    double p99_at_20k = -1;
+    int64_t errors_at_20k = 0;
+    for (const auto& t : report.json["throughput"]) {
+      if (t["batching"] != "on" || t["placement"] != "pinned" ||
+          t["agents"] != 10 || t["offered_agents_per_s"] != 20000)
+        continue;
+      p99_at_20k = t["latency"]["p99_ms"];
+      for (const auto& [code, n] : t["codes"].items())
+        if (code != "OK") errors_at_20k += n.get<int64_t>();
     }
     double best_on = 0, best_off = 0;
     for (const auto& t : report.json["throughput"]) {
@@ -685,11 +417,27 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
                       !measured ? "not measured" : (met ? "met" : "**missed**"),
                       " |\n");
     };
-    row("p50 <= 1 ms, 10 agents (batching on, light load)",
-        absl::StrFormat("%.3f ms", p50_10), p50_10 >= 0, p50_10 >= 0 && p50_10 <= 1.0);
-    row(">= 20,000 agent predictions/s with batching",
+    const std::string k = o.samples == 1 ? "" : absl::StrCat(" x ", o.samples, " samples");
+    if (o.samples == 1) {
+      row("p50 <= 1.0 ms, 10 agents, 50 req/s, pinned",
+          absl::StrFormat("%.3f ms", p50_10), p50_10 >= 0, p50_10 >= 0 && p50_10 <= 1.0);
+      row("p99 <= 3 ms, 10 agents, 50 req/s, pinned",
+          absl::StrFormat("%.3f ms", p99_10), p99_10 >= 0, p99_10 >= 0 && p99_10 <= 3.0);
+      row("p50 <= 0.6 ms, 1 agent, pinned", absl::StrFormat("%.3f ms", p50_1),
+          p50_1 >= 0, p50_1 >= 0 && p50_1 <= 0.6);
+      row("p99 <= 10 ms at 50 req/s, shared cores", absl::StrFormat("%.3f ms", p99_shared),
+          p99_shared >= 0, p99_shared >= 0 && p99_shared <= 10.0);
+      row("p99 <= 15 ms, no errors, 20,000 agent/s offered, pinned",
+          absl::StrFormat("%.3f ms, %lld errors", p99_at_20k,
+                          static_cast<long long>(errors_at_20k)),
+          p99_at_20k >= 0, p99_at_20k >= 0 && p99_at_20k <= 15 && errors_at_20k == 0);
+    } else {
+      row(absl::StrCat("p50 <= 2.5 ms, 10 agents", k, ", pinned"),
+          absl::StrFormat("%.3f ms", p50_10), p50_10 >= 0, p50_10 >= 0 && p50_10 <= 2.5);
+    }
+    row(">= 30,000 agent predictions/s with batching (any placement)",
         absl::StrFormat("%.0f /s (batching off: %.0f /s)", best_on, best_off),
-        best_on > 0, best_on >= 20000);
+        best_on > 0, best_on >= 30000);
     if (!report.json["reload"].empty()) {
       const auto& r = report.json["reload"][0];
       const double p2s = r["publish_to_first_response_max_s"];
@@ -704,7 +452,9 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
   const double total_s = std::chrono::duration<double>(Clock::now() - t_begin).count();
   std::string text = absl::StrCat(
       "# dcm-bench serve\n\nMachine: ", MachineLine(),
-      "; client (this load generator) and dcm-server share it. Model: ",
+      "; placements: pinned = dcm-server on CPU ", o.server_cpus,
+      " and this load generator on CPU ", o.client_cpus,
+      ", shared = both anywhere (sched_setaffinity on every thread). Model: ",
       o.config == "paper" ? "the paper's config (default ModelConfig: ResNet18 "
                             "MapEncoder_R width 64, pool 512)"
                           : "tiny config",
@@ -721,16 +471,18 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
       targets,
       "\n## Latency at light load (",
       o.latency_rate, " req/s, at most ", o.latency_agent_rate,
-      " agent predictions/s)\n\n| batching | agents | req/s | p50 ms | p90 "
-      "| p99 | p99.9 | mean | errors | server queue / map lookup / inference / "
-      "total ms | mean batch agents |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
-      report.latency_rows,
+      " agent predictions/s)\n\nPer-stage times are the server's own, per "
+      "request (its x-dcm-server-timing trailer): send_lag = the load "
+      "generator's lateness behind the schedule, validate = handler start to "
+      "queued (map lookup included), queue = queued to compute start, inputs "
+      "/ model / outputs = the compute call, response = the response message, "
+      "transport = client latency from the send minus the server's total "
+      "(gRPC, kernel, client threads), total = the latency. inline = share of "
+      "requests computed on the gRPC thread.\n\n",
+      LatencyTableHeader(), report.latency_rows,
       "\n## Throughput (offered agent predictions/s; a sweep stops at the first "
-      "saturated point: achieved < 95% of offered or > 1% errors)\n\n| "
-      "batching | agents | offered agent/s | achieved agent/s | achieved req/s "
-      "| p50 ms | p99 | p99.9 | errors | server queue / map lookup / inference "
-      "/ total ms | mean batch agents | |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-      report.throughput_rows);
+      "saturated point: achieved < 95% of offered or > 1% errors)\n\n",
+      ThroughputTableHeader(), report.throughput_rows);
   if (!report.reload_rows.empty()) {
     absl::StrAppend(
         &text,
@@ -753,6 +505,9 @@ absl::Status RunServeBench(const ServeBenchOptions& o) {
   report.json["model"] = model_info;
   report.json["options"] = {{"agents", o.agents},
                             {"batching", o.batching},
+                            {"placements", o.placements},
+                            {"server_cpus", o.server_cpus},
+                            {"client_cpus", o.client_cpus},
                             {"latency_rate", o.latency_rate},
                             {"latency_agent_rate", o.latency_agent_rate},
                             {"agent_rates", o.agent_rates},

@@ -33,6 +33,13 @@ struct ServeBenchOptions {
   std::vector<int> agents = {1, 10, 100};
   // Server modes to measure: "on" (dynamic batching), "off" (--no-batching).
   std::vector<std::string> batching = {"on", "off"};
+  // CPU placements measured against each server: "pinned" (the server's
+  // threads on server_cpus, this load generator's on client_cpus) and
+  // "shared" (both may run anywhere). With --address only this process is
+  // placed.
+  std::vector<std::string> placements = {"pinned", "shared"};
+  std::string server_cpus = "1";
+  std::string client_cpus = "0";
   // Latency phase (light load): latency_rate requests/s, lowered for large
   // requests so that agents x rate <= latency_agent_rate.
   double latency_rate = 50;
