@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "tests/testing/command.h"
+#include "tests/testing/paths.h"
 
 namespace dcm {
 namespace {
@@ -406,6 +407,51 @@ TEST_F(DcmTrainCliTest, QuickExperimentWritesTablesAndPerRowTraining) {
   EXPECT_LE(sgan["best_epoch"].get<int>(), 3);
   EXPECT_GT(sgan["best_val_ade_px"].get<double>(), 0.0);
   EXPECT_FALSE(j["training"].contains("cv"));
+}
+
+// `experiment --protocol loo` on one test scene with a tiny learned row:
+// the table holds constant velocity (the data README's figures) and the
+// row with its uploaded map and with that map zeroed (real data; skipped
+// without it).
+TEST_F(DcmTrainCliTest, LooExperimentTablesTheUnseenSceneUploadedAndZeroed) {
+  const std::string images = testing::EthUcyRoot();
+  const std::string loo =
+      testing::EnvOr("DCM_ETHUCY_LOO_ROOT", (images + "/../ethucy_loo").c_str());
+  if (!std::filesystem::exists(loo + "/hotel/test") ||
+      !std::filesystem::exists(images + "/eth/H.txt")) {
+    GTEST_SKIP() << "no leave-one-scene-out data at " << loo;
+  }
+  const std::string out = *dir_ + "/loo_experiment";
+  const CommandResult r = RunCommand(
+      Train() + " experiment --protocol loo --data-root " + loo +
+      " --image-root " + images +
+      " --scenes hotel --rows cv,ours-20v --epochs 1 --windows-per-epoch 8"
+      " --batch-size 8 --resnet-width 8 --aux-patches 1 --best-k 2"
+      " --best-of 2 --val-samples 1 --select-best-of 0 --threads 1 --out " +
+      out);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(out + "/loo_table.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["protocol"], "loo");
+  const nlohmann::json& models = j["best_of"]["models"];
+  ASSERT_EQ(models.size(), 3u) << models.dump().substr(0, 400);
+  EXPECT_EQ(models[0]["model"], "cv");
+  EXPECT_EQ(models[1]["model"], "ours-20v");
+  EXPECT_EQ(models[2]["model"], "ours-20v-zero-maps");
+  for (const nlohmann::json& m : models) {
+    ASSERT_EQ(m["scenes"].size(), 1u) << m["model"];
+    EXPECT_TRUE(m["scenes"].contains("hotel")) << m["scenes"].dump().substr(0, 200);
+  }
+  // The data README's constant velocity on hotel, metres.
+  const nlohmann::json& cv = j["single"]["models"][0]["scenes"]["hotel"]["metres"];
+  EXPECT_NEAR(cv["ade"].get<double>(), 0.323, 5e-4);
+  EXPECT_NEAR(cv["fde"].get<double>(), 0.617, 5e-4);
+  EXPECT_EQ(j["training"]["ours-20v"]["hotel"]["epochs_run"], 1);
+  EXPECT_TRUE(std::filesystem::exists(out + "/runs/ours-20v/hotel-s1/best"));
+  std::ifstream md(out + "/loo_table.md");
+  const std::string table((std::istreambuf_iterator<char>(md)),
+                          std::istreambuf_iterator<char>());
+  EXPECT_NE(table.find("hotel"), std::string::npos) << table;
 }
 
 TEST_F(DcmTrainCliTest, SameSeedGivesTheSameBytes) {

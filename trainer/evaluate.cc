@@ -321,6 +321,19 @@ std::string ComplianceRow(const std::string& model, const std::string& scene,
 
 }  // namespace
 
+void AverageOverScenes(EvaluationResult& result) {
+  std::vector<predictor::DisplacementStats> pixels, metres;
+  std::vector<SampleFigures> samples;
+  for (const SceneErrors& scene : result.scenes) {
+    pixels.push_back(scene.pixels);
+    metres.push_back(scene.metres);
+    samples.push_back(scene.samples);
+  }
+  result.average_pixels = MeanOf(pixels);
+  result.average_metres = MeanOf(metres);
+  result.average_samples = MeanOfSampleFigures(samples);
+}
+
 absl::StatusOr<std::unique_ptr<WindowPredictor>> MakeBaseline(
     const std::string& name) {
   if (name == "cv") return std::make_unique<ConstantVelocityModel>();
@@ -357,8 +370,6 @@ absl::StatusOr<EvaluationResult> Evaluate(WindowPredictor& model,
   result.collision_distance_m = options.collision_distance_m;
   const int obs_len = options.windows.obs_len;
   const int pred_len = options.windows.pred_len;
-  std::vector<predictor::DisplacementStats> pixel_stats, metre_stats;
-  std::vector<SampleFigures> sample_figures;
   for (const SceneData& scene : scenes) {
     const SplitWindows split =
         SplitByTime(scene, MakeWindows(scene, options.windows), options.splits,
@@ -443,14 +454,9 @@ absl::StatusOr<EvaluationResult> Evaluate(WindowPredictor& model,
           OffShareOf(walkable.predicted, masks[0].negative);
       f.off_walkable_truth = OffShareOf(walkable.truth, masks[0].negative);
     }
-    pixel_stats.push_back(errors.pixels);
-    metre_stats.push_back(errors.metres);
-    sample_figures.push_back(errors.samples);
     result.scenes.push_back(std::move(errors));
   }
-  result.average_pixels = MeanOf(pixel_stats);
-  result.average_metres = MeanOf(metre_stats);
-  result.average_samples = MeanOfSampleFigures(sample_figures);
+  AverageOverScenes(result);
   result.fallbacks = model.fallbacks();
   return result;
 }

@@ -161,6 +161,10 @@ std::string FormatSampleMarkdown(const std::vector<EvaluationResult>& results);
 
 // Returns the results as JSON (Table I figures and the sample metrics;
 // NaN is written as null).
+// Recomputes the averages of `result` from its scenes (after scenes of
+// several evaluations were gathered into one result).
+void AverageOverScenes(EvaluationResult& result);
+
 nlohmann::json ResultsToJson(const std::vector<EvaluationResult>& results);
 
 }  // namespace dcm::trainer

@@ -363,12 +363,105 @@ absl::Status RunTrain(const TrainCommandOptions& options) {
                              j.dump(2) + "\n");
 }
 
+namespace {
+
+// Adds the scenes of `r` to the result of the same model in `into` (a new
+// entry, in order, for a model not there yet).
+void Gather(std::vector<EvaluationResult>& into, const EvaluationResult& r) {
+  auto it = std::find_if(into.begin(), into.end(), [&](const EvaluationResult& e) {
+    return e.model == r.model;
+  });
+  if (it == into.end()) {
+    into.push_back(r);
+    return;
+  }
+  for (const SceneErrors& scene : r.scenes) it->scenes.push_back(scene);
+  it->fallbacks += r.fallbacks;
+  AverageOverScenes(*it);
+}
+
+absl::Status RunLooExperiment(const ExperimentOptions& options,
+                              TrainCommandOptions learned) {
+  ASSIGN_OR_RETURN(const std::vector<std::string> test_scenes,
+                   LooSceneNames(LooSourceOf(learned.scenes)));
+  std::vector<EvaluationResult> single, best;
+  nlohmann::json training = nlohmann::json::object();
+  for (const std::string& scene : test_scenes) {
+    learned.test_scene = scene;
+    spdlog::info("test scene {}: loading its training recordings", scene);
+    ASSIGN_OR_RETURN(const LoadedScenes loaded, LoadForTraining(learned));
+    for (const std::string& row : options.rows) {
+      if (row == "linear" || row == "cv") {
+        ASSIGN_OR_RETURN(auto model, MakeBaseline(row));
+        model = PredictInMetres(std::move(model));
+        ASSIGN_OR_RETURN(const EvaluationResult r, EvaluateSplit(*model, loaded, 1));
+        Gather(single, r);
+        Gather(best, r);
+        continue;
+      }
+      TrainCommandOptions row_options = learned;
+      row_options.row = row;
+      row_options.store_dir.clear();
+      const std::string run = absl::StrCat(options.out_dir, "/runs/", row, "/",
+                                           scene, "-s", learned.train.seed);
+      ASSIGN_OR_RETURN(const RowOutcome outcome,
+                       TrainAndEvaluate(loaded, row_options, run, run));
+      Gather(single, outcome.single);
+      Gather(best, outcome.best_of);
+      if (outcome.zeroed_single.has_value()) {
+        Gather(single, *outcome.zeroed_single);
+        Gather(best, *outcome.zeroed_best_of);
+      }
+      training[row][scene] = {{"epochs_run", outcome.train.history.size()},
+                              {"best_epoch", outcome.train.best_epoch},
+                              {"seconds", outcome.train.seconds},
+                              {"patience_stopped", outcome.train.patience_stopped},
+                              {"time_limit_stopped", outcome.train.stopped_early},
+                              {"run", run}};
+    }
+    std::printf("Leave-one-scene-out, ADE / FDE in metres, single sample\n%s\n"
+                "best of %d per agent\n%s",
+                FormatLooTable(single).c_str(), learned.best_of,
+                FormatLooTable(best).c_str());
+    RETURN_IF_ERROR(WriteFileAtomically(
+        options.out_dir + "/loo_table.md",
+        absl::StrCat("# Leave-one-scene-out, seed ", learned.train.seed,
+                     "\n\n## ADE / FDE in metres, single sample (sample 0)\n\n```\n",
+                     FormatLooTable(single), "```\n\n## ADE / FDE in metres, best of ",
+                     learned.best_of, " per agent\n\n```\n", FormatLooTable(best),
+                     "```\n\n## Sample metrics, ", learned.best_of,
+                     " samples asked (docs/metrics.md)\n\n",
+                     FormatSampleMarkdown(best))));
+    const nlohmann::json j = {{"protocol", "loo"},
+                              {"single", ResultsToJson(single)},
+                              {"best_of", ResultsToJson(best)},
+                              {"best_of_k", learned.best_of},
+                              {"seed", learned.train.seed},
+                              {"source_commit", SourceCommit()},
+                              {"max_epochs", learned.train.epochs},
+                              {"training", training}};
+    RETURN_IF_ERROR(WriteFileAtomically(options.out_dir + "/loo_table.json",
+                                        j.dump(2) + "\n"));
+  }
+  spdlog::info("wrote {}/loo_table.md and loo_table.json", options.out_dir);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status RunExperiment(const ExperimentOptions& options) {
   if (options.out_dir.empty())
     return absl::InvalidArgumentError("--out is required");
   RETURN_IF_ERROR(MakeDirectories(options.out_dir));
   TrainCommandOptions learned = options.learned;
   learned.scenes = options.scenes;
+  if (learned.scenes.protocol == "loo") {
+    if (options.quick)
+      return absl::InvalidArgumentError("--quick: not with --protocol loo");
+    if (learned.scenes.data_root.empty())
+      return absl::InvalidArgumentError("--data-root is required with --protocol loo");
+    return RunLooExperiment(options, std::move(learned));
+  }
   if (options.quick) {
     synth::Options synth;
     synth.seed = options.synth_seed;

@@ -98,6 +98,15 @@ struct ExperimentOptions {
 // Runs every row and writes out_dir/table1.md and table1.json (single sample
 // and best-of-K, ADE / FDE in pixels and metres), the runs' loss curves,
 // example predictions per scene and the learned maps' pictures.
+//
+// With scenes.protocol "loo": per test scene (scenes.only, default all
+// five) the baselines in metres and every learned row trained as `train
+// --protocol loo` trains it (run in out_dir/runs/<row>/<scene>-s<seed>; the
+// unseen scene predicted with its uploaded map, and the map zeroed as
+// <row>-zero-maps); out_dir/loo_table.md and loo_table.json gather the
+// scenes (rewritten after each, so a long run can be watched). Seeds are
+// separate invocations into one out_dir; scripts/loo_table.py OUT_DIR/runs
+// adds means and standard errors over them.
 absl::Status RunExperiment(const ExperimentOptions& options);
 
 }  // namespace dcm::trainer

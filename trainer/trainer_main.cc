@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "common/allocator.h"
 #include "trainer/commands.h"
 #include "trainer/distributed.h"
 #include "trainer/experiment.h"
@@ -193,9 +194,11 @@ int Fail(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  const std::string allocator = dcm::TuneAllocatorForTensors();
   auto logger = spdlog::stderr_color_mt("trainer");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("[%H:%M:%S.%e] [%n] %v");
+  spdlog::debug("{}", allocator);
 
   CLI::App app{"dcm-train: Deep Context Maps data, baselines and training"};
   app.require_subcommand(1);
@@ -371,6 +374,7 @@ int main(int argc, char** argv) {
       "The paper's Table I: baselines and learned rows, with pictures");
   AddSceneFlags(experiment_cmd, &experiment.scenes,
                 /*data_root_required=*/false);
+  AddProtocolFlags(experiment_cmd, &experiment.scenes);
   experiment_cmd->add_option("--out", experiment.out_dir, "Output directory")
       ->required();
   experiment_cmd->add_flag(
