@@ -197,8 +197,10 @@ absl::StatusOr<v1::PredictResponse> Client::Predict(
   return response;
 }
 
-absl::StatusOr<std::unique_ptr<PredictSession>> Client::OpenPredictStream() {
+absl::StatusOr<std::unique_ptr<PredictSession>> Client::OpenPredictStream(
+    const std::string& scene) {
   std::unique_ptr<PredictSession> session(new PredictSession());
+  AddSceneMetadata(&session->context_, scene);
   session->stream_ = prediction_->PredictStream(&session->context_);
   if (session->stream_ == nullptr) {
     return absl::InternalError("PredictStream: no stream");

@@ -127,8 +127,11 @@ class Client {
   // PredictionService.
   absl::StatusOr<v1::PredictResponse> Predict(
       const v1::PredictRequest& request);
-  // Opens a PredictStream. The first Step must name the scene.
-  absl::StatusOr<std::unique_ptr<PredictSession>> OpenPredictStream();
+  // Opens a PredictStream. The first Step must name the scene; `scene`,
+  // when given, also goes in the x-dcm-scene header, so a router in front
+  // of scene shards sends the whole stream to the shard that owns it.
+  absl::StatusOr<std::unique_ptr<PredictSession>> OpenPredictStream(
+      const std::string& scene = "");
   absl::StatusOr<v1::GetStatusResponse> GetStatus();
 
   // SceneAdminService (with the token when set).

@@ -289,6 +289,10 @@ class FakeService final : public v1::PredictionService::Service,
   std::atomic<int> unavailable_before_ok{0};
   std::string last_predict_authorization;
   std::string last_admin_authorization;
+  // The x-dcm-scene header of the last Predict, UploadScene, PredictStream.
+  std::string last_predict_scene_header;
+  std::string last_upload_scene_header;
+  std::string last_stream_scene_header;
   v1::SceneHeader upload_header;
   std::string upload_image;
   std::string upload_labels;
@@ -298,6 +302,7 @@ class FakeService final : public v1::PredictionService::Service,
                          const v1::PredictRequest* request,
                          v1::PredictResponse* response) override {
     last_predict_authorization = Authorization(context);
+    last_predict_scene_header = Header(context, "x-dcm-scene");
     if (predict_calls++ < unavailable_before_ok) {
       return {::grpc::StatusCode::UNAVAILABLE, "warming up"};
     }
@@ -322,6 +327,7 @@ class FakeService final : public v1::PredictionService::Service,
       ::grpc::ServerReader<v1::UploadSceneChunk>* reader,
       v1::UploadSceneResponse* response) override {
     last_admin_authorization = Authorization(context);
+    last_upload_scene_header = Header(context, "x-dcm-scene");
     v1::UploadSceneChunk chunk;
     while (reader->Read(&chunk)) {
       if (chunk.has_header()) {
@@ -338,11 +344,31 @@ class FakeService final : public v1::PredictionService::Service,
     return ::grpc::Status::OK;
   }
 
+  // Answers every step with its scene.
+  ::grpc::Status PredictStream(
+      ::grpc::ServerContext* context,
+      ::grpc::ServerReaderWriter<v1::StreamPrediction, v1::StreamStep>* stream)
+      override {
+    last_stream_scene_header = Header(context, "x-dcm-scene");
+    v1::StreamStep step;
+    int64_t index = 0;
+    while (stream->Read(&step)) {
+      v1::StreamPrediction out;
+      out.set_step(index++);
+      out.mutable_prediction()->set_scene(step.scene());
+      stream->Write(out);
+    }
+    return ::grpc::Status::OK;
+  }
+
  private:
-  static std::string Authorization(::grpc::ServerContext* context) {
+  static std::string Header(::grpc::ServerContext* context, const char* key) {
     const auto& md = context->client_metadata();
-    const auto it = md.find("authorization");
+    const auto it = md.find(key);
     return it == md.end() ? "" : std::string(it->second.data(), it->second.size());
+  }
+  static std::string Authorization(::grpc::ServerContext* context) {
+    return Header(context, "authorization");
   }
 };
 
@@ -391,6 +417,34 @@ TEST_F(ClientTest, RetriesUnavailableThenSucceeds) {
   ASSERT_TRUE(response.ok()) << response.status();
   EXPECT_EQ(response->scene(), "s1");
   EXPECT_EQ(service_.predict_calls, 3);
+}
+
+// A router in front of scene shards matches x-dcm-scene
+// (deploy/k8s/sharded/haproxy.cfg): every call about one scene carries it,
+// a stream too (its messages are not visible to the router).
+TEST_F(ClientTest, CallsNameTheirSceneInTheRoutingHeader) {
+  auto client = MakeClient();
+  v1::PredictRequest request;
+  request.set_scene("zara1");
+  ASSERT_TRUE(client->Predict(request).ok());
+  EXPECT_EQ(service_.last_predict_scene_header, "zara1");
+
+  auto session = client->OpenPredictStream("hotel");
+  ASSERT_TRUE(session.ok()) << session.status();
+  v1::StreamStep step;
+  step.set_scene("hotel");
+  auto answer = (*session)->Step(step);
+  ASSERT_TRUE(answer.ok()) << answer.status();
+  EXPECT_EQ(answer->prediction().scene(), "hotel");
+  ASSERT_TRUE((*session)->Finish().ok());
+  EXPECT_EQ(service_.last_stream_scene_header, "hotel");
+
+  // Without a scene (or one that is not a legal header value) no header.
+  auto unnamed = client->OpenPredictStream();
+  ASSERT_TRUE(unnamed.ok());
+  ASSERT_TRUE((*unnamed)->Step(step).ok());
+  ASSERT_TRUE((*unnamed)->Finish().ok());
+  EXPECT_EQ(service_.last_stream_scene_header, "");
 }
 
 TEST_F(ClientTest, GivesUpAfterMaxAttempts) {

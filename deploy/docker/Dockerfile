@@ -1,8 +1,11 @@
 # syntax=docker/dockerfile:1
 # dcm: multi-stage image on Debian 12. Build from the repository root:
 #   docker build -f deploy/docker/Dockerfile -t dcm:dev .
-#   podman build --format docker --pull=never -f deploy/docker/Dockerfile -t dcm:dev .
-# (podman: --format docker keeps the HEALTHCHECK, which the OCI format drops.)
+#   podman build --format docker --pull=never --build-arg DCM_BINARIES=build \
+#     -f deploy/docker/Dockerfile -t dcm:dev .
+# (podman: --format docker keeps the HEALTHCHECK, which the OCI format drops;
+# buildah takes the ARG in `FROM ${DCM_BINARIES}` for a stage name only when
+# it is given with --build-arg, otherwise it looks for an image "build".)
 # Binaries built on a Debian 12 host instead of compiled here:
 #   deploy/docker/build-stage.sh --from-build BUILD_DIR . .dcm-prebuilt
 #   docker build --build-arg DCM_BINARIES=prebuilt -f deploy/docker/Dockerfile -t dcm:dev .

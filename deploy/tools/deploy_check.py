@@ -178,6 +178,19 @@ class Checker:
                               % (scene, p.trajectories.shape, p.weights_version))
         return p.weights_version
 
+    def stream_one(self, address, scene, status_address=None):
+        """PredictStream with the Python client: one agent, obs_len steps; the last
+        step's answer must predict it. Returns the weights version."""
+        points = self.tracks(status_address or address, scene)
+        out = list(Client(address, timeout=30).stream(scene, ({"ped": p} for p in points),
+                                                      samples=2, seed=7))
+        last = out[-1].prediction if len(out) == len(points) else None
+        if last is None or last.trajectories.shape[:2] != (1, 2) or last.weights_version <= 0:
+            raise CheckFailed("dcm_client stream %s: %d answers for %d steps, last %s"
+                              % (scene, len(out), len(points),
+                                 None if last is None else last.trajectories.shape))
+        return last.weights_version
+
     def volume_path(self, name):
         return podman("volume", "inspect", "--format", "{{.Mountpoint}}", name).stdout.strip()
 
@@ -495,6 +508,10 @@ class Checker:
             for s in scenes:
                 self.step(ph, "predict %s through the router (shard %d)" % (s, owner[s]),
                           self.predict_both, router, s, shard[owner[s]])
+                # A stream names its scene in the x-dcm-scene header as well:
+                # HAProxy sees headers, not messages.
+                self.step(ph, "stream %s through the router (shard %d)" % (s, owner[s]),
+                          self.stream_one, router, s, shard[owner[s]])
                 wrong = shard[(owner[s] + 1) % 3]
                 p = self.cli(wrong, "predict", "--scene", s, "--tracks",
                              os.path.join(self.work, "tracks-%s.csv" % s), check=False)

@@ -429,6 +429,12 @@ class DockerTest(unittest.TestCase):
                                   ("${DCM_BINARIES}", "binaries"), ("debian:12", "runtime")])
         # The binaries come from the build stage unless DCM_BINARIES=prebuilt.
         self.assertRegex(text, r"(?m)^ARG DCM_BINARIES=build$")
+        # podman's buildah takes `FROM ${DCM_BINARIES}` for a stage only when the
+        # argument is on the command line (the first real compiling build failed
+        # with "build: image not known"): deploy-check passes it in both modes.
+        check = read(os.path.join(SRC, "scripts", "deploy-check"))
+        self.assertIn("args+=(--build-arg DCM_BINARIES=build)", check)
+        self.assertIn("args+=(--build-arg DCM_BINARIES=prebuilt)", check)
         self.assertIn("COPY --from=binaries /opt/dcm/bin/ /usr/local/bin/", text)
         runtime = text.split("AS runtime", 1)[1]
         self.assertIn("EXPOSE 50051 9464", runtime)

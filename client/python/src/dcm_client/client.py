@@ -209,7 +209,11 @@ class Client:
                 index += 1
                 yield message
 
-        call = self._prediction.PredictStream(requests(), timeout=timeout)
+        # The scene also goes in the x-dcm-scene header: a router in front of
+        # scene shards sees headers, not messages (deploy/README.md).
+        metadata = (("x-dcm-scene", scene),) if scene.isascii() and scene.isprintable() else ()
+        call = self._prediction.PredictStream(requests(), timeout=timeout,
+                                              metadata=metadata or None)
         answered = 0
         try:
             for out in call:
