@@ -6,7 +6,7 @@
 // once 128 KiB+ of it is free, so the megabyte temporaries of every forward
 // and backward pass are page-faulted in again on every call. This keeps
 // glibc (no extra dependency; the measurements behind the choice are in
-// docs/performance.md) and turns the mmap path off (mallopt cannot raise
+// docs/serving.md, "Latency") and turns the mmap path off (mallopt cannot raise
 // the threshold above 32 MiB, and training has larger temporaries): every
 // block comes from an arena heap, and a heap keeps up to kTrimThreshold of
 // free memory for the next call. The cost is resident memory: after a

@@ -2,8 +2,8 @@
 // lowest scheduling priority (SCHED_IDLE), so the CPU never halts and never
 // switches to another process while the server waits for its next request.
 //
-// Why: on the virtual machines measured here (bench/results/serve.md,
-// "Why a request waits") waking a process whose CPU halted or ran another
+// Why: on the virtual machines measured here (docs/serving.md,
+// "Latency") waking a process whose CPU halted or ran another
 // process costs 150-300 us per wake-up, and a request wakes the server at
 // least once; a thread of the same process keeps the CPU in the server's
 // address space, and any real work preempts it at once. The price is a
