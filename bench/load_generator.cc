@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "absl/status/status.h"
+#include "server/timing_metadata.h"
 
 namespace dcm::bench {
 namespace {
@@ -76,7 +77,7 @@ LoadResult RunOpenLoop(const std::shared_ptr<grpc::Channel>& channel,
                             call->response.weights_version(), std::nullopt};
       if (code == 0 && spec.server_timing) {
         const auto& trailers = call->context.GetServerTrailingMetadata();
-        const auto it = trailers.find("x-dcm-server-timing");
+        const auto it = trailers.find(server::kServerTimingKey);
         if (it != trailers.end()) {
           completion.server = ParseServerTiming(
               std::string_view(it->second.data(), it->second.size()));
@@ -107,7 +108,7 @@ LoadResult RunOpenLoop(const std::shared_ptr<grpc::Channel>& channel,
     // gRPC deadlines are system_clock times.
     call->context.set_deadline(std::chrono::system_clock::now() +
                                (scheduled + deadline - Clock::now()));
-    if (spec.server_timing) call->context.AddMetadata("x-dcm-timing", "1");
+    if (spec.server_timing) call->context.AddMetadata(server::kServerTimingRequestKey, "1");
     call->rpc = stub->PrepareAsyncPredict(
         &call->context, spec.requests[i % spec.requests.size()], &cq);
     in_flight.fetch_add(1);

@@ -40,6 +40,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
+#include "server/timing_metadata.h"
 
 namespace dcm::server {
 
@@ -72,12 +73,7 @@ struct StageSeconds {
   bool computed_inline = false;
 };
 
-// A Predict whose metadata carries this key (any value) gets its
-// StageSeconds back in the trailing metadata kServerTimingKey, as
-// ServerTimingValue formats them.
-inline constexpr char kServerTimingRequestKey[] = "x-dcm-timing";
-inline constexpr char kServerTimingKey[] = "x-dcm-server-timing";
-
+// The value of kServerTimingKey (server/timing_metadata.h):
 // "validate=U,queue=U,inputs=U,model=U,outputs=U,response=U,total=U,
 // batch_agents=N,inline=0|1" with U in microseconds (3 decimals).
 std::string ServerTimingValue(const StageSeconds& seconds);
