@@ -15,8 +15,27 @@ namespace dcm {
 namespace {
 
 absl::Status ErrnoError(const std::string& what, const std::string& path) {
-  return absl::InternalError(
-      absl::StrCat(path, ": ", what, ": ", std::strerror(errno)));
+  const int err = errno;
+  const std::string message =
+      absl::StrCat(path, ": ", what, ": ", std::strerror(err));
+  if (err == ENOSPC || err == EDQUOT || err == EFBIG)
+    return absl::ResourceExhaustedError(message);
+  return absl::InternalError(message);
+}
+
+// Writes all of `data` to `fd` (the file `path`), retrying on EINTR.
+absl::Status WriteAll(int fd, const char* data, size_t size,
+                      const std::string& path) {
+  size_t written = 0;
+  while (written < size) {
+    const ssize_t n = ::write(fd, data + written, size - written);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return ErrnoError("write", path);
+    }
+    written += static_cast<size_t>(n);
+  }
+  return absl::OkStatus();
 }
 
 absl::Status FsyncPath(const std::string& path, int flags) {
@@ -39,6 +58,50 @@ absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
   return ss.str();
 }
 
+absl::Status WriteFile(const std::string& path, std::string_view contents) {
+  const int fd =
+      ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return ErrnoError("create", path);
+  absl::Status s = WriteAll(fd, contents.data(), contents.size(), path);
+  if (::close(fd) != 0 && s.ok()) s = ErrnoError("close", path);
+  return s;
+}
+
+absl::Status CopyFile(const std::string& from, const std::string& to) {
+  const std::filesystem::path parent = std::filesystem::path(to).parent_path();
+  if (!parent.empty()) {
+    absl::Status made = MakeDirectories(parent.string());
+    if (!made.ok()) return made;
+  }
+  const int in = ::open(from.c_str(), O_RDONLY | O_CLOEXEC);
+  if (in < 0) {
+    if (errno == ENOENT)
+      return absl::NotFoundError(absl::StrCat(from, ": no such file"));
+    return ErrnoError("open", from);
+  }
+  const int out = ::open(to.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (out < 0) {
+    const absl::Status s = ErrnoError("create", to);
+    ::close(in);
+    return s;
+  }
+  absl::Status s;
+  std::string chunk(1 << 20, '\0');
+  while (s.ok()) {
+    const ssize_t n = ::read(in, chunk.data(), chunk.size());
+    if (n == 0) break;
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      s = ErrnoError("read", from);
+      break;
+    }
+    s = WriteAll(out, chunk.data(), static_cast<size_t>(n), to);
+  }
+  ::close(in);
+  if (::close(out) != 0 && s.ok()) s = ErrnoError("close", to);
+  return s;
+}
+
 absl::Status WriteFileAtomically(const std::string& path,
                                  std::string_view contents) {
   const std::filesystem::path target(path);
@@ -51,18 +114,11 @@ absl::Status WriteFileAtomically(const std::string& path,
   const int fd =
       ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return ErrnoError("create", tmp);
-  size_t written = 0;
-  while (written < contents.size()) {
-    const ssize_t n =
-        ::write(fd, contents.data() + written, contents.size() - written);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const absl::Status s = ErrnoError("write", tmp);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      return s;
-    }
-    written += static_cast<size_t>(n);
+  if (absl::Status s = WriteAll(fd, contents.data(), contents.size(), tmp);
+      !s.ok()) {
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    return s;
   }
   if (::fsync(fd) != 0) {
     const absl::Status s = ErrnoError("fsync", tmp);

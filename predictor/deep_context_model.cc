@@ -52,7 +52,7 @@ absl::Status SaveModule(const torch::nn::Module& module,
                         const std::string& file) {
   absl::Status s = EnsureParent(file);
   if (!s.ok()) return s;
-  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+  return SaveToFile(file, [&](std::ostream& out) {
     torch::serialize::OutputArchive archive;
     for (const auto& p : module.named_parameters(/*recurse=*/true)) {
       archive.write(Key(p.key()), p.value().detach(), /*is_buffer=*/false);
@@ -60,8 +60,7 @@ absl::Status SaveModule(const torch::nn::Module& module,
     for (const auto& b : module.named_buffers(/*recurse=*/true)) {
       archive.write(Key(b.key()), b.value().detach(), /*is_buffer=*/true);
     }
-    archive.save_to(file);
-    return absl::OkStatus();
+    archive.save_to(out);
   });
 }
 
@@ -219,8 +218,7 @@ absl::Status WriteMapFile(const torch::Tensor& map, const std::string& file) {
   return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
     torch::serialize::OutputArchive archive;
     archive.write(kMapKey, map, /*is_buffer=*/true);
-    archive.save_to(file);
-    return absl::OkStatus();
+    archive.save_to(out);
   });
 }
 
@@ -252,7 +250,7 @@ absl::Status DeepContextModel::LoadMap(int64_t index, const std::string& file) {
         Shape(target.sizes()), " (", c10::toString(target.scalar_type()),
         ") = [map_features, height, width]"));
   }
-  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+  return SaveToFile(file, [&](std::ostream& out) {
     torch::NoGradGuard no_grad;
     maps_->map(index).copy_(loaded);
     return absl::OkStatus();

@@ -1,7 +1,11 @@
 // Tests of DeepContextModel: optimiser steps and the maps, checkpoints,
 // prediction, and an overfit check of the whole generator.
+#include <sys/resource.h>
+#include <sys/wait.h>
 #include <torch/torch.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <chrono>
 #include <filesystem>
@@ -244,6 +248,33 @@ TEST(DeepContextModelTest, LoadWithWrongShapesFailsCleanly) {
   EXPECT_NE(s.message().find("pool"), std::string::npos) << s;
   fs::remove_all(dir);
   fs::remove_all(dir2);
+}
+
+// Regression (scripts/publish-soak): LibTorch's file writer threw again from
+// PyTorchStreamWriter's destructor when a write failed, and a full disk
+// terminated the process. A map or network file that does not fit is now a
+// RESOURCE_EXHAUSTED status, in a process that goes on.
+TEST(DeepContextModelTest, AFullDiskWhileSavingIsAStatusNotATermination) {
+  const std::string dir = TempDir("full_disk_save");
+  auto model = DeepContextModel::Create(SmallConfig(), {{40, 50}});
+  ASSERT_TRUE(model.ok());
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    std::signal(SIGXFSZ, SIG_IGN);
+    const rlimit r{2048, 2048};
+    if (::setrlimit(RLIMIT_FSIZE, &r) != 0) ::_exit(100);
+    const absl::Status map = (*model)->SaveMap(0, dir + "/map.pt");
+    const absl::Status networks = (*model)->SaveNetworks(dir + "/net");
+    ::_exit(absl::IsResourceExhausted(map) && absl::IsResourceExhausted(networks) ? 0 : 1);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status)) << "signal " << WTERMSIG(status);
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  // The same writes without the limit succeed and read back.
+  ASSERT_TRUE((*model)->SaveMap(0, dir + "/map.pt").ok());
+  EXPECT_TRUE(ReadMapFile(dir + "/map.pt").ok());
+  fs::remove_all(dir);
 }
 
 TEST(DeepContextModelTest, PredictShapesInferenceModeAndErrors) {

@@ -7,11 +7,14 @@
 #include <c10/util/Exception.h>
 
 #include <exception>
+#include <ostream>
+#include <sstream>
 #include <string>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
+#include "common/file.h"
 
 namespace dcm::predictor {
 
@@ -29,6 +32,22 @@ auto TorchCall(absl::string_view what, F&& f,
   } catch (const std::exception& e) {
     return absl::Status(code, absl::StrCat(what, ": ", e.what()));
   }
+}
+
+// Writes what `save(std::ostream&)` serialises (torch::save(value, out),
+// OutputArchive::save_to(out)) to `file`: into memory first, then to disk
+// with dcm::WriteFile, so a full disk is a RESOURCE_EXHAUSTED status naming
+// the file. Writing through LibTorch's file writer instead terminates the
+// process on a failed write (common/file.h WriteFile).
+template <typename Save>
+absl::Status SaveToFile(const std::string& file, Save&& save) {
+  std::ostringstream out;
+  absl::Status s = TorchCall(file, [&]() -> absl::Status {
+    save(out);
+    return absl::OkStatus();
+  });
+  if (!s.ok()) return s;
+  return WriteFile(file, out.str());
 }
 
 }  // namespace dcm::predictor

@@ -16,6 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
+#include "common/file.h"
 #include "common/status.h"
 #include "serving/engine.h"
 #include "serving/loader.h"
@@ -685,11 +686,7 @@ absl::StatusOr<UploadResult> ModelManager::UploadScene(
                            prepared.width, writer->dir() + "/map.pt"));
   auto write = [&](const std::string& name,
                    const std::string& bytes) -> absl::Status {
-    std::ofstream f(writer->dir() + "/" + name, std::ios::binary);
-    f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    f.close();
-    if (!f) return absl::InternalError(absl::StrCat("cannot write ", name));
-    return absl::OkStatus();
+    return WriteFile(writer->dir() + "/" + name, bytes);
   };
   RETURN_IF_ERROR(write("image.png", prepared.png));
   if (!prepared.labels_file.empty())

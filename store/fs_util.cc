@@ -48,6 +48,7 @@ absl::Status ErrnoStatus(int err, absl::string_view what,
       return absl::AlreadyExistsError(message);
     case ENOSPC:
     case EDQUOT:
+    case EFBIG:
       return absl::ResourceExhaustedError(message);
     default:
       return absl::InternalError(message);

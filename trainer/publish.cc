@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
 #include "common/file.h"
 #include "common/status.h"
 #include "store/store.h"
@@ -12,21 +13,6 @@
 #endif
 
 namespace dcm::trainer {
-namespace {
-
-absl::Status CopyFile(const std::string& from, const std::string& to) {
-  std::error_code ec;
-  std::filesystem::create_directories(std::filesystem::path(to).parent_path(),
-                                      ec);
-  std::filesystem::copy_file(
-      from, to, std::filesystem::copy_options::overwrite_existing, ec);
-  if (ec)
-    return absl::InternalError(
-        absl::StrCat("copy ", from, " -> ", to, ": ", ec.message()));
-  return absl::OkStatus();
-}
-
-}  // namespace
 
 absl::StatusOr<PublishedVersions> PublishModel(const std::string& model_dir,
                                                const std::string& store_root,

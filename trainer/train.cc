@@ -301,10 +301,11 @@ class WeightAverage {
       average_[i].copy_(raw);
     }
   }
-  void Save(const std::string& path) const {
+  absl::Status Save(const std::string& path) const {
     std::vector<torch::Tensor> state = average_;
     state.push_back(torch::tensor({updates_}, torch::kLong));
-    torch::save(state, path);
+    return predictor::SaveToFile(
+        path, [&](std::ostream& out) { torch::save(state, out); });
   }
   absl::Status Load(const std::string& path) {
     std::vector<torch::Tensor> state;
@@ -728,9 +729,13 @@ absl::StatusOr<TrainResult> TrainImpl(
     // Resumable state after every epoch.
     if (leader) {
       RETURN_IF_ERROR(model->Save(state_dir + "/model"));
-      torch::save(*g_opt, state_dir + "/g_opt.pt");
-      torch::save(d_opt, state_dir + "/d_opt.pt");
-      if (average != nullptr) average->Save(state_dir + "/ema.pt");
+      RETURN_IF_ERROR(predictor::SaveToFile(
+          state_dir + "/g_opt.pt",
+          [&](std::ostream& out) { torch::save(*g_opt, out); }));
+      RETURN_IF_ERROR(predictor::SaveToFile(
+          state_dir + "/d_opt.pt",
+          [&](std::ostream& out) { torch::save(d_opt, out); }));
+      if (average != nullptr) RETURN_IF_ERROR(average->Save(state_dir + "/ema.pt"));
       const nlohmann::json state = {{"epoch", epoch},
                                     {"best_epoch", result.best_epoch},
                                     {"best_val_ade", result.best_val_ade},
