@@ -37,6 +37,15 @@ absl::Status Guard(absl::StatusCode code, const std::string& what, Fn&& f) {
   return TorchCall(what, std::forward<Fn>(f), code);
 }
 
+// Values that are NaN or infinite in a floating tensor (0 otherwise).
+// LibTorch's archive reader does not check the zip CRCs, so a corrupted
+// file can load as garbage; a non-finite weight or map value would make
+// every prediction NaN (found by fuzz/archive_fuzzer).
+int64_t NonFinite(const torch::Tensor& t) {
+  if (!t.is_floating_point()) return 0;
+  return t.numel() - torch::isfinite(t).sum().item<int64_t>();
+}
+
 absl::Status EnsureParent(const std::string& file) {
   std::error_code ec;
   const fs::path parent = fs::path(file).parent_path();
@@ -105,6 +114,11 @@ absl::Status LoadModule(torch::nn::Module& module, const std::string& file) {
           absl::StrCat(file, ": tensor '", name, "' has dtype ",
                        c10::toString(loaded.scalar_type()), ", expected ",
                        c10::toString(target.scalar_type())));
+    }
+    if (const int64_t bad = NonFinite(loaded); bad > 0) {
+      return absl::DataLossError(absl::StrCat(file, ": tensor '", name,
+                                              "' has ", bad,
+                                              " non-finite values"));
     }
     items.push_back({target, loaded});
     return absl::OkStatus();
@@ -208,6 +222,10 @@ absl::StatusOr<torch::Tensor> ReadMapFile(const std::string& file) {
           return absl::DataLossError(
               absl::StrCat(file, ": no tensor '", kMapKey, "'"));
         }
+        if (const int64_t bad = NonFinite(map); bad > 0) {
+          return absl::DataLossError(
+              absl::StrCat(file, ": the map has ", bad, " non-finite values"));
+        }
         return absl::OkStatus();
       });
   if (!s.ok()) return s;
@@ -215,7 +233,7 @@ absl::StatusOr<torch::Tensor> ReadMapFile(const std::string& file) {
 }
 
 absl::Status WriteMapFile(const torch::Tensor& map, const std::string& file) {
-  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
+  return SaveToFile(file, [&](std::ostream& out) {
     torch::serialize::OutputArchive archive;
     archive.write(kMapKey, map, /*is_buffer=*/true);
     archive.save_to(out);
@@ -250,7 +268,7 @@ absl::Status DeepContextModel::LoadMap(int64_t index, const std::string& file) {
         Shape(target.sizes()), " (", c10::toString(target.scalar_type()),
         ") = [map_features, height, width]"));
   }
-  return SaveToFile(file, [&](std::ostream& out) {
+  return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
     torch::NoGradGuard no_grad;
     maps_->map(index).copy_(loaded);
     return absl::OkStatus();

@@ -277,6 +277,40 @@ TEST(DeepContextModelTest, AFullDiskWhileSavingIsAStatusNotATermination) {
   fs::remove_all(dir);
 }
 
+// Regression (fuzz/archive_fuzzer): LibTorch does not check an archive's
+// CRCs, so a corrupted map or weights file loaded as garbage, NaNs
+// included, and every prediction became NaN. Non-finite tensors are refused
+// and the model keeps what it had.
+TEST(DeepContextModelTest, NonFiniteMapsAndWeightsAreRefused) {
+  const std::string dir = TempDir("non_finite");
+  auto model = DeepContextModel::Create(SmallConfig(), {{40, 50}});
+  ASSERT_TRUE(model.ok());
+  ASSERT_TRUE((*model)->Save(dir).ok());
+  const torch::Tensor map = (*model)->maps()->map(0).detach().clone();
+  torch::Tensor bad = map.clone();
+  bad.view(-1)[3] = std::nan("");
+  ASSERT_TRUE(WriteMapFile(bad, dir + "/nan_map.pt").ok());
+  const absl::Status loaded = (*model)->LoadMap(0, dir + "/nan_map.pt");
+  EXPECT_EQ(loaded.code(), absl::StatusCode::kDataLoss);
+  EXPECT_NE(loaded.message().find("1 non-finite values"), std::string::npos) << loaded;
+  EXPECT_TRUE(torch::equal((*model)->maps()->map(0), map));
+  EXPECT_EQ(ReadMapFile(dir + "/nan_map.pt").status().code(), absl::StatusCode::kDataLoss);
+
+  // A generator whose weights hold an infinity.
+  auto other = DeepContextModel::Create(SmallConfig(), {{40, 50}});
+  ASSERT_TRUE(other.ok());
+  {
+    torch::NoGradGuard no_grad;
+    (*other)->generator()->parameters()[0].view(-1)[0] = INFINITY;
+  }
+  ASSERT_TRUE((*other)->SaveNetworks(dir + "/inf").ok());
+  const torch::Tensor first = (*model)->generator()->parameters()[0].detach().clone();
+  const absl::Status networks = (*model)->LoadNetworks(dir + "/inf");
+  EXPECT_EQ(networks.code(), absl::StatusCode::kDataLoss) << networks;
+  EXPECT_TRUE(torch::equal((*model)->generator()->parameters()[0], first));
+  fs::remove_all(dir);
+}
+
 TEST(DeepContextModelTest, PredictShapesInferenceModeAndErrors) {
   const ModelConfig c = SmallConfig();
   auto m = MakeModel(c, {{60, 80}, {60, 80}}, 5);
