@@ -23,7 +23,8 @@ int main(int argc, char** argv) {
   CLI::App app{"dcm-server: the Deep Context Maps prediction service (gRPC)"};
   dcm::server::ServerOptions o;
   std::string port_file, metrics_port_file, admin_token_file, scenes, shard, log_level = "info";
-  double poll_interval_s = 5.0, drain_grace_s = 1.0, shutdown_timeout_s = 10.0;
+  double poll_interval_s = 5.0, drain_grace_s = 1.0, shutdown_timeout_s = 10.0,
+         clean_staging_after_s = 600.0;
   int max_queue_delay_us = 0;
   bool no_batching = false, no_inotify = false, no_inline_compute = false,
        idle_spin = false;
@@ -44,6 +45,10 @@ int main(int argc, char** argv) {
                  "<= 0 = off)")
       ->capture_default_str();
   app.add_flag("--no-inotify", no_inotify, "Poll only");
+  app.add_option("--clean-staging-after", clean_staging_after_s,
+                 "Each scan removes the store's unlocked staging entries (killed "
+                 "writers' leftovers) this many seconds old (< 0 = never)")
+      ->capture_default_str();
   app.add_option("--threads", o.manager.torch_threads, "LibTorch threads")
       ->capture_default_str();
   app.add_option("--batch-threads", o.batcher.threads,
@@ -139,6 +144,9 @@ int main(int argc, char** argv) {
   }
   o.manager.poll_interval = absl::Seconds(poll_interval_s);
   o.manager.use_inotify = !no_inotify;
+  o.manager.clean_staging_after =
+      clean_staging_after_s < 0 ? -absl::InfiniteDuration()
+                                : absl::Seconds(clean_staging_after_s);
   o.batcher.max_queue_delay = absl::Microseconds(max_queue_delay_us);
   o.batcher.batching = !no_batching;
   o.batcher.compute_inline = !no_inline_compute;

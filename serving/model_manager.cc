@@ -129,6 +129,7 @@ class ModelManager::Impl {
   ReloadReport Reload() ABSL_LOCKS_EXCLUDED(scan_mu_, mu_) {
     Notices notices;
     scan_mu_.Lock();
+    CleanStagingLocked();
     ScanLocked(&notices);
     ReleaseScanAndDeliver(notices);
     return ReloadReport{notices.events};
@@ -203,6 +204,18 @@ class ModelManager::Impl {
     }
     Record(std::move(event), notices);
     return loaded.ok();
+  }
+
+  void CleanStagingLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(scan_mu_) {
+    if (options_.clean_staging_after < absl::ZeroDuration()) return;
+    const absl::StatusOr<int> removed =
+        store_->CleanStaleStaging(options_.clean_staging_after);
+    if (!removed.ok()) {
+      Log()->warn("cleaning the store's staging: {}", removed.status().ToString());
+    } else if (*removed > 0) {
+      Log()->info("removed {} stale staging entr{} of {}/.staging", *removed,
+                  *removed == 1 ? "y" : "ies", store_->root());
+    }
   }
 
   void ScanLocked(Notices* notices) ABSL_EXCLUSIVE_LOCKS_REQUIRED(scan_mu_) {

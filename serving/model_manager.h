@@ -63,6 +63,11 @@ struct ManagerOptions {
   std::function<bool(const std::string& scene)> scene_filter;
   // LibTorch intra-op threads for loads and warm-ups.
   int torch_threads = 1;
+  // Every scan first removes the store's staging entries (killed writers'
+  // leftovers, interrupted removals) unchanged for this long and locked by
+  // no live writer (CheckpointStore::CleanStaleStaging; the lock already
+  // protects live writers, the age is a margin). Negative: never.
+  absl::Duration clean_staging_after = absl::Minutes(10);
 };
 
 // One load attempt of one version.

@@ -266,6 +266,37 @@ TEST_F(ModelManagerTest, BrokenMapVersionsAreNeverServed) {
   EXPECT_EQ(Serving(*m, "alpha").second, next);  // the newest good one
 }
 
+TEST_F(ModelManagerTest, ScansRemoveStaleStagingButNotALiveWriters) {
+  PublishAll(Model(1));
+  auto store = store::CheckpointStore::Create({.root = root_});
+  ASSERT_TRUE(store.ok());
+  // A killed publisher's leftovers: nobody holds their lock.
+  const std::string dead = root_ + "/.staging/map-alpha-999999-00000000deadbeef";
+  ASSERT_TRUE(fs::create_directories(dead));
+  std::ofstream(dead + "/map.pt") << "half a map";
+  auto live = (*store)->BeginVersion(store::Kind::kMap, "alpha");
+  ASSERT_TRUE(live.ok());
+  std::ofstream((*live)->dir() + "/map.pt") << "being written";
+
+  // The default margin keeps anything fresh, dead or alive.
+  {
+    auto m = Manager();
+    EXPECT_TRUE(fs::exists(dead));
+  }
+  auto m = ModelManager::Create({.store_root = root_,
+                                 .use_inotify = false,
+                                 .poll_interval = absl::ZeroDuration(),
+                                 .clean_staging_after = absl::ZeroDuration()});
+  ASSERT_TRUE(m.ok());
+  ASSERT_TRUE((*m)->Start().ok());
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_TRUE(fs::exists((*live)->dir() + "/map.pt"));
+  EXPECT_EQ(Serving(**m, "alpha"), std::make_pair(int64_t{1}, int64_t{1}));
+  // The live writer still publishes.
+  auto v = (*live)->Commit({});
+  EXPECT_TRUE(v.ok()) << v.status();
+}
+
 TEST_F(ModelManagerTest, CorruptWeightsAreNeverServed) {
   PublishAll(Model(1));
   auto m = Manager();

@@ -29,6 +29,9 @@ absl::StatusOr<PublishedVersions> PublishModel(const std::string& model_dir,
   ASSIGN_OR_RETURN(auto store,
                    store::CheckpointStore::Create(
                        {.root = store_root, .create_if_missing = true}));
+  // Leftovers of killed publishers (unlocked, untouched for 10 minutes; the
+  // servers' scans clean too). A failure here must not stop publishing.
+  store->CleanStaleStaging(absl::Minutes(10)).IgnoreError();
   nlohmann::json common = metadata;
   common["model_config"] = model["config"];
   common["scenes"] = model["scenes"];
