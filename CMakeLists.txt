@@ -29,6 +29,28 @@ if(DCM_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Sanitized builds of everything, tests included (scripts/test --asan,
+# --tsan; each in its own build directory): DCM_SANITIZE is the value of
+# -fsanitize, e.g. address,undefined or thread. Recovery from UBSan reports
+# is off, so a report fails its test. With clang, DCM_FUZZ_TORCH=ON also
+# instruments for libFuzzer and adds the targets that need LibTorch and the
+# server (fuzz/CMakeLists.txt), linked against the libraries of this build.
+set(DCM_SANITIZE "" CACHE STRING "-fsanitize value for every target (empty: none)")
+option(DCM_FUZZ_TORCH "With DCM_SANITIZE and clang: also the LibTorch/server fuzz targets" OFF)
+if(DCM_SANITIZE)
+  add_compile_options(-fsanitize=${DCM_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${DCM_SANITIZE})
+  if(DCM_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+  if(DCM_FUZZ_TORCH)
+    if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+      message(FATAL_ERROR "DCM_FUZZ_TORCH needs clang (scripts/test --asan sets clang++-14)")
+    endif()
+    add_compile_options(-fsanitize=fuzzer-no-link)
+  endif()
+endif()
+
 # Binaries record only the shared libraries they use (as Ubuntu's toolchain
 # does by default): a test of the readers then does not load LibTorch, whose
 # start costs ~0.5 s per process, and ctest starts one process per test case.
@@ -81,4 +103,9 @@ add_subdirectory(client)
 add_subdirectory(bench)
 if(DCM_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+# The fuzz targets: their replay tests (normal build) or, with
+# DCM_FUZZ_TORCH, the libFuzzer binaries of the LibTorch/server targets.
+if(DCM_FUZZ_TORCH OR DCM_BUILD_TESTS)
+  add_subdirectory(fuzz)
 endif()

@@ -7,8 +7,13 @@
 # reports a suite whose every test skipped as skipped).
 function(dcm_add_test)
   cmake_parse_arguments(T "PER_SUITE" "NAME" "SOURCES;DEPS" ${ARGN})
-  add_executable(${T_NAME} ${T_SOURCES})
-  target_link_libraries(${T_NAME} PRIVATE ${T_DEPS} GTest::gtest dcm_gtest_main)
+  set(tsan_sources)
+  if(DCM_SANITIZE MATCHES "thread")
+    # Abseil's Mutex made visible to TSan (tests/testing/tsan_absl.cc).
+    set(tsan_sources ${PROJECT_SOURCE_DIR}/tests/testing/tsan_absl.cc)
+  endif()
+  add_executable(${T_NAME} ${T_SOURCES} ${tsan_sources})
+  target_link_libraries(${T_NAME} PRIVATE ${T_DEPS} GTest::gtest dcm_gtest_main ${CMAKE_DL_LIBS})
   set_target_properties(${T_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   # Paths for tests/testing/paths.h (environment variables override them).
   target_compile_definitions(${T_NAME} PRIVATE

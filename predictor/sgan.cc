@@ -67,7 +67,20 @@ struct PixelLayer {
 // are computed from zero inputs: finite values the caller's weights ignore).
 // Every layer is ReLU(W v + b) per pixel, summed as BLAS does for addmm
 // (products in order, then the bias).
-__attribute__((target_clones("avx2", "default"))) void PixelwiseMlp(
+// ThreadSanitizer instruments the clones' ifunc resolver, which the dynamic
+// loader runs before TSan's runtime exists (a crash at start): a TSan build
+// keeps the default clone only.
+#if defined(__SANITIZE_THREAD__)
+#define DCM_PIXELWISE_CLONES
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define DCM_PIXELWISE_CLONES
+#endif
+#endif
+#ifndef DCM_PIXELWISE_CLONES
+#define DCM_PIXELWISE_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+DCM_PIXELWISE_CLONES void PixelwiseMlp(
     const float* x, int64_t n, int64_t f, int64_t pixels, int64_t pad,
     const std::vector<PixelLayer>& layers, int64_t max_channels, float* y) {
   (void)max_channels;  // <= kMaxPixelChannels (checked by the caller)
