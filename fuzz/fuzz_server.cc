@@ -9,6 +9,7 @@
 #include <cstdlib>
 
 #include "bench/publish_random.h"
+#include "google/protobuf/stubs/logging.h"
 #include "server/server.h"
 
 namespace dcm::fuzz {
@@ -23,8 +24,10 @@ namespace {
 
 FuzzServer& GetFuzzServer() {
   static FuzzServer* const fuzz = [] {
-    // The server logs every refused request: millions here.
+    // The server logs every refused request, protobuf every non-UTF-8
+    // string (ReachesHandlers): millions of lines here.
     spdlog::set_level(spdlog::level::err);
+    google::protobuf::SetLogHandler(nullptr);
     auto* f = new FuzzServer;
     // One store per process under /dev/shm (no disk I/O); left behind on
     // exit like libFuzzer's own artifacts: it names the process.
