@@ -101,10 +101,11 @@ bool IsExpectedCode(grpc::StatusCode code) {
 
 }  // namespace
 
-bool CheckAnswer(const char* rpc, const grpc::Status& status) {
+bool CheckAnswer(const char* rpc, const grpc::Status& status,
+                 const google::protobuf::Message& request) {
   if (!IsExpectedCode(status.error_code())) {
-    std::fprintf(stderr, "%s answered %d: %s\n", rpc, status.error_code(),
-                 status.error_message().c_str());
+    std::fprintf(stderr, "%s answered %d: %s\nto: %s\n", rpc, status.error_code(),
+                 status.error_message().c_str(), request.ShortDebugString().c_str());
     std::abort();
   }
   if (!status.ok() && status.error_message().empty()) {

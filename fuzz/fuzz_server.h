@@ -42,8 +42,10 @@ bool ReachesHandlers(const google::protobuf::Message& message);
 
 // Checks an answer of `rpc`: its code is one a handler may answer with
 // (anything else, INTERNAL, UNKNOWN, DATA_LOSS, a dropped connection, is a
-// finding and aborts) and an error has a message. Returns status.ok().
-bool CheckAnswer(const char* rpc, const grpc::Status& status);
+// finding and aborts, printing `request`) and an error has a message.
+// Returns status.ok().
+bool CheckAnswer(const char* rpc, const grpc::Status& status,
+                 const google::protobuf::Message& request);
 
 }  // namespace dcm::fuzz
 

@@ -93,7 +93,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
   dcm::v1::PredictResponse response;
   const grpc::Status status = server.predict->Predict(&context, request, &response);
-  if (!dcm::fuzz::CheckAnswer("Predict", status)) return 0;
+  if (!dcm::fuzz::CheckAnswer("Predict", status, request)) return 0;
   DCM_FUZZ_CHECK(response.agents_size() == request.agents_size());
   const int samples = request.num_samples() == 0 ? 1 : request.num_samples();
   for (int a = 0; a < response.agents_size(); ++a) {

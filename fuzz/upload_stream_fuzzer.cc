@@ -130,7 +130,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }
   writer->WritesDone();
   const grpc::Status status = writer->Finish();
-  if (!dcm::fuzz::CheckAnswer("UploadScene", status)) return 0;
+  if (!dcm::fuzz::CheckAnswer("UploadScene", status, header)) return 0;
   DCM_FUZZ_CHECK(response.scene() == header.scene());
   DCM_FUZZ_CHECK(response.map_version() > 0);
   {

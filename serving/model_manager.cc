@@ -690,6 +690,12 @@ absl::StatusOr<UploadResult> ModelManager::UploadScene(
   if (info.scale == 0) {
     info.scale = DerivedUploadScale(*info.world_from_pixel, info.height,
                                     info.width, trained);
+    if (!(info.scale >= kMinUploadScale && info.scale <= kMaxUploadScale)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "world_from_pixel: implies ", info.scale,
+          " pixels per unit, outside [", kMinUploadScale, ", ",
+          kMaxUploadScale, "]; give a scale or check the homography's units"));
+    }
   }
   ASSIGN_OR_RETURN(auto writer,
                    impl_->store_->BeginVersion(Kind::kMap, upload.scene));

@@ -460,6 +460,13 @@ TEST_F(ModelManagerTest, BadUploadsLeaveTheStoreUnchanged) {
   });
   add("scale", [](SceneUpload& u) { u.scale = -1; });
   add("scale", [](SceneUpload& u) { u.scale = 0; });
+  // fuzz/upload_stream_fuzzer: published, then failed its warm-up.
+  add("scale", [](SceneUpload& u) { u.scale = 5.8325042736093159e+164; });
+  add("scale", [](SceneUpload& u) { u.scale = 1e-9; });
+  add("world_from_pixel", [](SceneUpload& u) {  // 10 um per pixel: 6e4 px per unit
+    u.scale = 0;
+    u.world_from_pixel = std::array<double, 9>{1e-5, 0, 0, 0, 1e-5, 0, 0, 0, 1};
+  });
   add("labels", [](SceneUpload& u) {
     u.label_format = SceneUpload::LabelFormat::kPng;
     u.label_bytes = Png(40, 41, 1);

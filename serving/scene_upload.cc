@@ -135,6 +135,13 @@ absl::StatusOr<PreparedUpload> PrepareUpload(const SceneUpload& upload) {
   }
   if (!std::isfinite(upload.scale) || upload.scale < 0)
     return Invalid("scale", "must be a finite number >= 0");
+  if (upload.scale != 0 &&
+      (upload.scale < kMinUploadScale || upload.scale > kMaxUploadScale)) {
+    return Invalid("scale", absl::StrCat(upload.scale,
+                                         " pixels per unit is outside [",
+                                         kMinUploadScale, ", ", kMaxUploadScale,
+                                         "]"));
+  }
   if (upload.scale == 0 && !upload.world_from_pixel)
     return Invalid("scale", "required (> 0) without world_from_pixel");
   out.scale = upload.scale;

@@ -24,6 +24,13 @@ namespace dcm::serving {
 inline constexpr int kMaxUploadSide = 2048;
 inline constexpr int kMinUploadSide = 32;
 inline constexpr size_t kMaxUploadBytes = 64u << 20;
+// Accepted scales, given or derived from the homography, in pixels per
+// normalised unit (the trained scenes': about 10-40). Beyond them the
+// normalised tracks overflow: a scale of 5.8e164 encoded, published, and
+// failed its warm-up with a non-finite prediction (fuzz/
+// upload_stream_fuzzer).
+inline constexpr double kMinUploadScale = 0.01;
+inline constexpr double kMaxUploadScale = 10000;
 
 struct PreparedUpload {
   int64_t height = 0;
@@ -44,7 +51,7 @@ struct PreparedUpload {
 // or JPEG whose header (serving/image_header.h, read before any pixel is
 // decoded) says at most kMaxUploadSide and at least kMinUploadSide a side,
 // and it decodes to that size; world_from_pixel has 9 finite values and is invertible; scale is
-// finite and >= 0, and > 0 without a homography; a PNG label image has the
+// 0 (derive it; needs a homography) or in [kMinUploadScale, kMaxUploadScale]; a PNG label image has the
 // image's size and one channel; a polygon file parses (docs/labels.md) and
 // its image_size is the image's. A PNG label image's header is checked
 // (grey, the image's size) before it is decoded.
