@@ -20,6 +20,21 @@ namespace {
   std::abort();
 }
 
+bool IsExpectedCode(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::StatusCode::OK:
+    case grpc::StatusCode::INVALID_ARGUMENT:
+    case grpc::StatusCode::NOT_FOUND:
+    case grpc::StatusCode::FAILED_PRECONDITION:
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+    case grpc::StatusCode::OUT_OF_RANGE:
+    case grpc::StatusCode::ALREADY_EXISTS:
+      return true;
+    default:
+      return false;
+  }
+}
+
 }  // namespace
 
 FuzzServer& GetFuzzServer() {
@@ -81,25 +96,6 @@ bool ReachesHandlers(const google::protobuf::Message& message) {
   std::unique_ptr<google::protobuf::Message> parsed(message.New());
   return parsed->ParseFromString(bytes);
 }
-
-namespace {
-
-bool IsExpectedCode(grpc::StatusCode code) {
-  switch (code) {
-    case grpc::StatusCode::OK:
-    case grpc::StatusCode::INVALID_ARGUMENT:
-    case grpc::StatusCode::NOT_FOUND:
-    case grpc::StatusCode::FAILED_PRECONDITION:
-    case grpc::StatusCode::RESOURCE_EXHAUSTED:
-    case grpc::StatusCode::OUT_OF_RANGE:
-    case grpc::StatusCode::ALREADY_EXISTS:
-      return true;
-    default:
-      return false;
-  }
-}
-
-}  // namespace
 
 bool CheckAnswer(const char* rpc, const grpc::Status& status,
                  const google::protobuf::Message& request) {

@@ -21,13 +21,11 @@ import json
 import os
 import re
 import shutil
-import struct
 import subprocess
 import sys
 import tempfile
 import time
 import unittest
-import zlib
 
 import grpc
 import numpy as np
@@ -37,7 +35,7 @@ from dcm_client import Client, DcmError, Tls
 
 sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "testing"))
-from dcm_server import DcmServer, metric_names, publish_tiny_model, republish  # noqa: E402
+from dcm_server import DcmServer, metric_names, png, publish_tiny_model, republish  # noqa: E402
 
 ARGS = None
 ENV = None
@@ -46,21 +44,6 @@ SCALE = 12.0  # px per metre of synth (its homography is this scaling)
 C = grpc.StatusCode
 # assertRefused(field=ANY_FIELD): whatever field the message names, if any.
 ANY_FIELD = object()
-
-
-def png(pixels):
-    """PNG bytes of a uint8 array (H, W) (grayscale) or (H, W, 3) (RGB)."""
-    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
-    height, width = pixels.shape[:2]
-    color = 0 if pixels.ndim == 2 else 2
-    raw = b"".join(b"\x00" + pixels[r].tobytes() for r in range(height))
-
-    def chunk(kind, data):
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
-    return (b"\x89PNG\r\n\x1a\n"
-            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, color, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
 
 
 def scene_image(height, width):

@@ -9,9 +9,11 @@ bench/server_process.h. Standard library only.
 """
 import os
 import signal
+import struct
 import subprocess
 import time
 import urllib.request
+import zlib
 
 # A scene of 96x128 pixels at 12 pixels per metre (dcm-test-publish gives it
 # the homography of pure scaling, so metre requests work).
@@ -48,7 +50,8 @@ class DcmServer:
     first. stop() (or leaving the `with`) sends SIGTERM and waits, then SIGKILL.
     """
 
-    def __init__(self, bin_dir, store, log_dir, *flags, name="server", metrics=True):
+    def __init__(self, bin_dir, store, log_dir, *flags, name="server", metrics=True,
+                 preexec_fn=None):
         self.log_path = os.path.join(log_dir, name + ".log")
         self._port_file = os.path.join(log_dir, name + ".port")
         self._metrics_file = os.path.join(log_dir, name + ".metrics-port") if metrics else None
@@ -60,7 +63,8 @@ class DcmServer:
                 if metrics else ["--metrics-address", ""])
         cmd += list(flags)
         self._log = open(self.log_path, "w+")
-        self.process = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT)
+        self.process = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                        preexec_fn=preexec_fn)
 
     def wait(self, timeout=60):
         """Waits until the server serves (RuntimeError with its log if it exits or times out)."""
@@ -106,6 +110,21 @@ class DcmServer:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def png(pixels):
+    """PNG bytes of a uint8 numpy array (H, W) (grayscale) or (H, W, 3) (RGB)."""
+    pixels = pixels.astype("uint8", copy=False)
+    height, width = pixels.shape[:2]
+    color = 0 if pixels.ndim == 2 else 2
+    raw = b"".join(b"\x00" + pixels[r].tobytes() for r in range(height))
+
+    def chunk(kind, data):
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+    return (b"\x89PNG\r\n\x1a\n"
+            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, color, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
 
 
 def metric_names(text):
