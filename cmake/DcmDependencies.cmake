@@ -9,6 +9,11 @@ find_package(Eigen3 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 # libcrypto (Debian's libssl-dev): the store's SHA-256 (store/sha256.cc).
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+# libzip (libzip-dev): predictor/archive_check.cc reads LibTorch's archives.
+# Through pkg-config: Debian 12's libzip CMake config names the zipcmp tool
+# of a package libzip-dev does not install, and fails.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 # LibTorch 1.13 (Debian's libtorch-dev, CPU, OpenMP). Only the model code in
 # predictor/ includes it; see README "Build cost".
 find_package(Torch REQUIRED)

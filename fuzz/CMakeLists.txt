@@ -12,6 +12,9 @@
 # * The normal build with tests: every target linked with replay_main.cc
 #   instead of libFuzzer, and a ctest test per target that replays its seed
 #   corpus and runs a few seconds of blind mutations (the CI hook).
+# zlib's crc32 for archive_fuzzer (zip_crc.h).
+find_package(ZLIB REQUIRED)
+
 set(DCM_PARSER_FUZZERS
   ewap_obsmat_fuzzer sgan_text_fuzzer ucy_vsp_fuzzer homography_fuzzer
   scene_spec_fuzzer polygons_fuzzer manifest_fuzzer tracks_fuzzer
@@ -40,7 +43,7 @@ function(dcm_torch_fuzz_targets suffix)
   target_link_libraries(dcm_fuzz_server PUBLIC dcm::server dcm::proto PRIVATE dcm::bench)
   add_executable(archive_fuzzer${suffix} archive_fuzzer.cc ${ARGN})
   target_include_directories(archive_fuzzer${suffix} PRIVATE ${PROJECT_SOURCE_DIR})
-  target_link_libraries(archive_fuzzer${suffix} PRIVATE dcm::model ${TORCH_LIBRARIES})
+  target_link_libraries(archive_fuzzer${suffix} PRIVATE dcm::model ${TORCH_LIBRARIES} ZLIB::ZLIB)
   dcm_torch_sources(archive_fuzzer${suffix} archive_fuzzer.cc)
   add_executable(predict_request_fuzzer${suffix} predict_request_fuzzer.cc ${ARGN})
   target_link_libraries(predict_request_fuzzer${suffix} PRIVATE dcm_fuzz_server)

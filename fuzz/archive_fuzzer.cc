@@ -1,12 +1,15 @@
 // The map and weights archive readers (predictor/deep_context_model.h):
 // ReadMapFile, DeepContextModel::LoadMap and LoadNetworks (LoadModule) on
-// the fuzz bytes as map.pt and as generator.pt of a tiny model. The
-// archives are LibTorch's zip + pickle format, read by LibTorch's own
-// (uninstrumented) reader: coverage guidance sees only this project's
-// code around it, so this target mostly checks that a malformed or
-// hostile archive becomes a status and never an exception, a crash or a
-// half-loaded model. Properties: a refused LoadMap / LoadNetworks leaves the
-// model's tensors unchanged (bit for bit); an accepted map is finite.
+// the fuzz bytes as map.pt and as generator.pt of a tiny model, each input
+// twice: as it is, and with its stored records' CRCs recomputed
+// (zip_crc.h), so that mutations inside a record pass the CRC check and
+// reach the pickle reader (predictor/torch_archive.cc). These readers no
+// longer call LibTorch's (which this target crashed and drove to 4 GB
+// allocations: fuzz/README.md); the code they run instead is this
+// project's and libzip's, instrumented in the fuzz build. Properties: no
+// crash, no allocation beyond libFuzzer's limit; a refused LoadMap /
+// LoadNetworks leaves the model's tensors unchanged (bit for bit); an
+// accepted map is finite.
 #include <torch/torch.h>
 
 #include <cstdlib>
@@ -17,6 +20,7 @@
 #include <vector>
 
 #include "fuzz/fuzz_util.h"
+#include "fuzz/zip_crc.h"
 #include "predictor/deep_context_model.h"
 
 namespace {
@@ -72,10 +76,10 @@ bool Unchanged(torch::nn::Module& m, const std::vector<torch::Tensor>& before) {
   return true;
 }
 
-}  // namespace
-
-extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+void Exercise(const std::string& bytes) {
   Fixture& f = GetFixture();
+  const auto* data = reinterpret_cast<const uint8_t*>(bytes.data());
+  const size_t size = bytes.size();
   const std::string file = dcm::fuzz::AsFile(data, size);
 
   const auto map = dcm::predictor::ReadMapFile(file);
@@ -105,5 +109,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     DCM_FUZZ_CHECK(!networks.message().empty());
     DCM_FUZZ_CHECK(Unchanged(generator, g_before));
   }
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  const std::string bytes(reinterpret_cast<const char*>(data), size);
+  Exercise(bytes);
+  const std::string fixed = dcm::fuzz::WithStoredCrcsFixed(bytes);
+  if (fixed != bytes) Exercise(fixed);
   return 0;
 }

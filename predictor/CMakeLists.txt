@@ -4,6 +4,8 @@
 # linking dcm_model loads it (~0.5 s per process start) even when it calls
 # none of it: the baselines' and metrics' users link dcm_predictor alone.
 add_library(dcm_predictor
+  torch_archive.cc
+  torch_pickle.cc
   constant_velocity.cc
   kalman.cc
   linear_predictor.cc
@@ -16,6 +18,7 @@ target_include_directories(dcm_predictor PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dcm_predictor PUBLIC
   dcm::common absl::status absl::statusor absl::span absl::strings absl::str_format Eigen3::Eigen
   nlohmann_json::nlohmann_json)
+target_link_libraries(dcm_predictor PRIVATE PkgConfig::LIBZIP)
 dcm_target_warnings(dcm_predictor)
 
 # The torch code is kept in these few files (each costs ~20 s to compile even
@@ -35,12 +38,12 @@ dcm_torch_sources(dcm_model
 
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME predictor_test
-    SOURCES constant_velocity_test.cc kalman_test.cc linear_predictor_test.cc metrics_test.cc
+    SOURCES torch_archive_test.cc constant_velocity_test.cc kalman_test.cc linear_predictor_test.cc metrics_test.cc
             sample_metrics_test.cc
-    DEPS dcm::predictor)
+    DEPS dcm::predictor PkgConfig::LIBZIP)
   # All LibTorch tests in one executable (each torch process costs ~0.5 s).
   dcm_add_test(NAME predictor_model_test PER_SUITE
     SOURCES model_config_test.cc model_test.cc model_training_test.cc
-    DEPS dcm::model)
+    DEPS dcm::model PkgConfig::LIBZIP)
   dcm_torch_sources(predictor_model_test model_test.cc model_training_test.cc)
 endif()

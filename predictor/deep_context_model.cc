@@ -1,12 +1,14 @@
 #include "predictor/deep_context_model.h"
 
 #include <filesystem>
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "predictor/torch_archive.h"
 #include "predictor/torch_call.h"
 
 namespace dcm::predictor {
@@ -73,37 +75,68 @@ absl::Status SaveModule(const torch::nn::Module& module,
   });
 }
 
-// Reads every parameter and buffer of `module` from `file`, checks names,
-// shapes and dtypes, and only then copies them in (all or nothing).
-absl::Status LoadModule(torch::nn::Module& module, const std::string& file) {
+c10::optional<torch::ScalarType> ScalarType(const std::string& dtype) {
+  static const auto* const types = new std::map<std::string, torch::ScalarType>{
+      {"Float", torch::kFloat}, {"Double", torch::kDouble}, {"Half", torch::kHalf},
+      {"BFloat16", torch::kBFloat16}, {"Long", torch::kLong}, {"Int", torch::kInt},
+      {"Short", torch::kShort}, {"Char", torch::kChar}, {"Byte", torch::kByte}};
+  const auto it = types->find(dtype);
+  if (it == types->end()) return c10::nullopt;
+  return it->second;
+}
+
+// The tensors of a module archive (map.pt, generator.pt, ...) by name, read
+// by ReadTensorArchive and copied into tensors LibTorch owns. LibTorch's own
+// reader (InputArchive) never sees these files: it trusts them
+// (predictor/torch_archive.h).
+absl::StatusOr<std::map<std::string, torch::Tensor>> ReadTensors(
+    const std::string& file) {
   std::error_code ec;
   if (!fs::is_regular_file(file, ec))
     return absl::NotFoundError(absl::StrCat(file, ": no such file"));
-  torch::serialize::InputArchive archive;
-  absl::Status s =
-      Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
-        archive.load_from(file);
-        return absl::OkStatus();
-      });
+  absl::StatusOr<std::map<std::string, TensorSpec>> specs = ReadTensorArchive(file);
+  if (!specs.ok()) return specs.status();
+  std::map<std::string, torch::Tensor> tensors;
+  absl::Status s = Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
+    for (const auto& [name, spec] : *specs) {
+      const c10::optional<torch::ScalarType> type = ScalarType(spec.dtype);
+      if (!type.has_value()) {
+        return absl::DataLossError(absl::StrCat(file, ": tensor '", name,
+                                                "' has storage type ", spec.dtype));
+      }
+      const int64_t numel = static_cast<int64_t>(spec.storage->size()) / spec.item_size;
+      // from_blob does not write; the storage is read-only to this view and
+      // the clone copies out of it (inside it: ReadTensorArchive checks).
+      const torch::Tensor storage = torch::from_blob(
+          const_cast<char*>(spec.storage->data()), {numel}, torch::dtype(*type));
+      tensors[name] = storage.as_strided(spec.sizes, spec.strides, spec.offset)
+                          .clone(at::MemoryFormat::Contiguous);
+    }
+    return absl::OkStatus();
+  });
   if (!s.ok()) return s;
+  return tensors;
+}
+
+// Reads every parameter and buffer of `module` from `file`, checks names,
+// shapes and dtypes, and only then copies them in (all or nothing).
+absl::Status LoadModule(torch::nn::Module& module, const std::string& file) {
+  absl::StatusOr<std::map<std::string, torch::Tensor>> archive = ReadTensors(file);
+  if (!archive.ok()) return archive.status();
+  absl::Status s;
   struct Item {
     torch::Tensor target;
     torch::Tensor loaded;
   };
   std::vector<Item> items;
-  auto collect = [&](const std::string& name, const torch::Tensor& target,
-                     bool is_buffer) -> absl::Status {
-    torch::Tensor loaded;
-    absl::Status st =
-        Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
-          if (!archive.try_read(Key(name), loaded, is_buffer) ||
-              !loaded.defined()) {
-            return absl::DataLossError(
-                absl::StrCat(file, ": tensor '", name, "' is missing"));
-          }
-          return absl::OkStatus();
-        });
-    if (!st.ok()) return st;
+  auto collect = [&](const std::string& name,
+                     const torch::Tensor& target) -> absl::Status {
+    const auto it = archive->find(Key(name));
+    if (it == archive->end()) {
+      return absl::DataLossError(
+          absl::StrCat(file, ": tensor '", name, "' is missing"));
+    }
+    const torch::Tensor& loaded = it->second;
     if (loaded.sizes() != target.sizes()) {
       return absl::InvalidArgumentError(absl::StrCat(
           file, ": tensor '", name, "' has shape ", Shape(loaded.sizes()),
@@ -124,10 +157,10 @@ absl::Status LoadModule(torch::nn::Module& module, const std::string& file) {
     return absl::OkStatus();
   };
   for (const auto& p : module.named_parameters(true)) {
-    if (!(s = collect(p.key(), p.value(), false)).ok()) return s;
+    if (!(s = collect(p.key(), p.value())).ok()) return s;
   }
   for (const auto& b : module.named_buffers(true)) {
-    if (!(s = collect(b.key(), b.value(), true)).ok()) return s;
+    if (!(s = collect(b.key(), b.value())).ok()) return s;
   }
   return Guard(absl::StatusCode::kInternal, file, [&]() -> absl::Status {
     torch::NoGradGuard no_grad;
@@ -209,25 +242,19 @@ absl::Status DeepContextModel::LoadNetworks(const std::string& dir) {
 }
 
 absl::StatusOr<torch::Tensor> ReadMapFile(const std::string& file) {
-  std::error_code ec;
-  if (!fs::is_regular_file(file, ec))
-    return absl::NotFoundError(absl::StrCat(file, ": no such file"));
-  torch::Tensor map;
-  absl::Status s =
-      Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
-        torch::serialize::InputArchive archive;
-        archive.load_from(file);
-        if (!archive.try_read(kMapKey, map, /*is_buffer=*/true) ||
-            !map.defined()) {
-          return absl::DataLossError(
-              absl::StrCat(file, ": no tensor '", kMapKey, "'"));
-        }
-        if (const int64_t bad = NonFinite(map); bad > 0) {
-          return absl::DataLossError(
-              absl::StrCat(file, ": the map has ", bad, " non-finite values"));
-        }
-        return absl::OkStatus();
-      });
+  absl::StatusOr<std::map<std::string, torch::Tensor>> archive = ReadTensors(file);
+  if (!archive.ok()) return archive.status();
+  const auto it = archive->find(kMapKey);
+  if (it == archive->end())
+    return absl::DataLossError(absl::StrCat(file, ": no tensor '", kMapKey, "'"));
+  const torch::Tensor map = it->second;
+  absl::Status s = Guard(absl::StatusCode::kDataLoss, file, [&]() -> absl::Status {
+    if (const int64_t bad = NonFinite(map); bad > 0) {
+      return absl::DataLossError(
+          absl::StrCat(file, ": the map has ", bad, " non-finite values"));
+    }
+    return absl::OkStatus();
+  });
   if (!s.ok()) return s;
   return map;
 }

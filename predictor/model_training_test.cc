@@ -4,12 +4,15 @@
 #include <sys/wait.h>
 #include <torch/torch.h>
 #include <unistd.h>
+#include <zip.h>
 
 #include <csignal>
 
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <iterator>
 #include <set>
 #include <string>
 #include <vector>
@@ -18,6 +21,7 @@
 #include "predictor/deep_context_model.h"
 #include "predictor/losses.h"
 #include "predictor/model_test_util.h"
+#include "predictor/torch_archive.h"
 
 namespace dcm::predictor {
 namespace {
@@ -307,6 +311,77 @@ TEST(DeepContextModelTest, NonFiniteMapsAndWeightsAreRefused) {
   const torch::Tensor first = (*model)->generator()->parameters()[0].detach().clone();
   const absl::Status networks = (*model)->LoadNetworks(dir + "/inf");
   EXPECT_EQ(networks.code(), absl::StatusCode::kDataLoss) << networks;
+  EXPECT_TRUE(torch::equal((*model)->generator()->parameters()[0], first));
+  fs::remove_all(dir);
+}
+
+// Rewrites record `name` of the zip `file` through `edit` (libzip writes
+// the new CRC, so only the content is wrong).
+void EditRecord(const std::string& file, const std::string& name,
+                const std::function<void(std::string&)>& edit) {
+  int error = 0;
+  zip_t* z = zip_open(file.c_str(), 0, &error);
+  ASSERT_NE(z, nullptr) << error;
+  const zip_int64_t index = zip_name_locate(z, name.c_str(), 0);
+  ASSERT_GE(index, 0) << name;
+  zip_stat_t st;
+  ASSERT_EQ(zip_stat_index(z, index, 0, &st), 0);
+  std::string content(st.size, '\0');
+  zip_file_t* in = zip_fopen_index(z, index, 0);
+  ASSERT_EQ(zip_fread(in, content.data(), st.size), static_cast<zip_int64_t>(st.size));
+  zip_fclose(in);
+  edit(content);
+  zip_source_t* src = zip_source_buffer(z, content.data(), content.size(), 0);
+  ASSERT_EQ(zip_file_replace(z, index, src, 0), 0);
+  ASSERT_EQ(zip_set_file_compression(z, index, ZIP_CM_STORE, 0), 0);
+  ASSERT_EQ(zip_close(z), 0) << zip_strerror(z);
+}
+
+// Regression (fuzz/archive_fuzzer): a generator.pt whose data.pkl declared
+// a 4 GB string made LibTorch's unpickler allocate and fill 4.2 GB, and a
+// flipped byte in a tensor record loaded as a wrong weight. Every file the
+// model writes passes CheckTorchArchive; these two are refused before
+// LibTorch reads them, and the model keeps its weights.
+TEST(DeepContextModelTest, ArchivesTheCheckRefusesNeverReachLibTorch) {
+  const std::string dir = TempDir("archive_check");
+  auto model = DeepContextModel::Create(SmallConfig(), {{40, 50}});
+  ASSERT_TRUE(model.ok());
+  ASSERT_TRUE((*model)->Save(dir).ok());
+  int checked = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    if (entry.path().extension() != ".pt") continue;
+    EXPECT_TRUE(CheckTorchArchive(entry.path().string()).ok())
+        << CheckTorchArchive(entry.path().string());
+    ++checked;
+  }
+  EXPECT_GE(checked, 4);  // generator, discriminator, auxiliary, a map
+
+  const std::string generator = dir + "/generator.pt";
+  fs::copy_file(generator, dir + "/generator.good");
+  EditRecord(generator, "archive/data.pkl", [](std::string& pickle) {
+    const size_t at = pickle.find('X');  // the first BINUNICODE
+    ASSERT_NE(at, std::string::npos);
+    pickle.replace(at + 1, 4, std::string("\x00\x00\x00\xf0", 4));
+  });
+  const torch::Tensor first = (*model)->generator()->parameters()[0].detach().clone();
+  absl::Status s = (*model)->LoadNetworks(dir);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+  EXPECT_NE(s.message().find("declares 4026531840 bytes"), std::string::npos) << s;
+
+  fs::copy_file(dir + "/generator.good", generator, fs::copy_options::overwrite_existing);
+  std::string bytes;
+  {
+    std::ifstream in(generator, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  // The first tensor record starts after the first local header's name and
+  // extra field; flip a byte inside it.
+  const size_t data = 30 + static_cast<uint8_t>(bytes[26]) + static_cast<uint8_t>(bytes[28]);
+  bytes[data + 1] ^= 0x40;
+  std::ofstream(generator, std::ios::binary | std::ios::trunc) << bytes;
+  s = (*model)->LoadNetworks(dir);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+  EXPECT_NE(s.message().find("CRC"), std::string::npos) << s;
   EXPECT_TRUE(torch::equal((*model)->generator()->parameters()[0], first));
   fs::remove_all(dir);
 }

@@ -23,6 +23,7 @@
 #include "maps/render.h"
 #include "predictor/deep_context_model.h"
 #include "predictor/losses.h"
+#include "predictor/torch_archive.h"
 #include "predictor/torch_call.h"
 #include "trainer/distributed.h"
 #include "trainer/distributed_sync.h"
@@ -308,6 +309,7 @@ class WeightAverage {
         path, [&](std::ostream& out) { torch::save(state, out); });
   }
   absl::Status Load(const std::string& path) {
+    RETURN_IF_ERROR(predictor::CheckTorchArchive(path));
     std::vector<torch::Tensor> state;
     torch::load(state, path);
     if (state.size() != average_.size() + 1) {
@@ -530,6 +532,8 @@ absl::StatusOr<TrainResult> TrainImpl(
                      ReadFileToString(state_dir + "/state.json"));
     const nlohmann::json state = nlohmann::json::parse(text);
     RETURN_IF_ERROR(model->Load(state_dir + "/model"));
+    RETURN_IF_ERROR(predictor::CheckTorchArchive(state_dir + "/g_opt.pt"));
+    RETURN_IF_ERROR(predictor::CheckTorchArchive(state_dir + "/d_opt.pt"));
     torch::load(*g_opt, state_dir + "/g_opt.pt");
     torch::load(d_opt, state_dir + "/d_opt.pt");
     if (average != nullptr) {
