@@ -304,4 +304,20 @@ std::string FormatLayerStats(const LayerStats& stats) {
                          stats.unlabelled, 100.0 * stats.unlabelled / total);
 }
 
+cv::Mat OffWalkableDensity(const cv::Mat& walkable, const cv::Mat& obstacle,
+                           double sigma_px) {
+  cv::Mat w, o;
+  walkable.convertTo(w, CV_32F);
+  obstacle.convertTo(o, CV_32F);
+  // 255 where not walkable.
+  cv::Mat off = (w < 0) | (o > 0);
+  cv::Mat blurred;
+  off.convertTo(blurred, CV_32F, 1.0 / 255);
+  cv::GaussianBlur(blurred, blurred, cv::Size(0, 0), sigma_px, sigma_px,
+                   cv::BORDER_CONSTANT);
+  cv::Mat depth;
+  cv::distanceTransform(off, depth, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+  return blurred + depth / (4 * sigma_px);
+}
+
 }  // namespace dcm::maps

@@ -101,6 +101,17 @@ struct LabelLayers {
   const cv::Mat& layer(LabelType type) const;
 };
 
+// Where the label layers say people do not walk, as the penalty image of
+// training's off-walkable loss (predictor::OffWalkableLoss): the pixels
+// labelled not walkable (walkable < 0 or obstacle > 0) blurred with a
+// Gaussian of `sigma_px` (a point near them gets a gradient away from
+// them), plus their depth (distance to the nearest other pixel) divided by
+// 4 x sigma_px (a point deep inside a labelled obstacle is still pushed
+// out). Unlabelled pixels count as walkable. The layers are CV_32FC1 or
+// CV_8SC1 of one size; returns CV_32FC1 of that size, >= 0.
+cv::Mat OffWalkableDensity(const cv::Mat& walkable, const cv::Mat& obstacle,
+                           double sigma_px);
+
 // Pixel counts of one layer.
 struct LayerStats {
   int64_t positive = 0;

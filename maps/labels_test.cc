@@ -340,5 +340,33 @@ TEST(LayerStatsTest, FormatsCounts) {
             "+1 (25.0%) -2 (50.0%) unlabelled 1 (25.0%)");
 }
 
+TEST(OffWalkableDensityTest, RisesIntoLabelledObstaclesAndIgnoresUnlabelled) {
+  // A 40 x 40 scene: walkable on the left half, an obstacle square on the
+  // right labelled in the obstacle layer, the top rows unlabelled.
+  cv::Mat walkable(40, 40, CV_8SC1, cv::Scalar(1));
+  cv::Mat obstacle(40, 40, CV_8SC1, cv::Scalar(-1));
+  walkable(cv::Rect(20, 0, 20, 40)).setTo(-1);
+  obstacle(cv::Rect(20, 0, 20, 40)).setTo(1);
+  walkable(cv::Rect(0, 0, 40, 5)).setTo(0);
+  obstacle(cv::Rect(0, 0, 40, 5)).setTo(0);
+  const cv::Mat d = OffWalkableDensity(walkable, obstacle, 2.0);
+  ASSERT_EQ(d.type(), CV_32FC1);
+  ASSERT_EQ(d.size(), walkable.size());
+  // Far inside the walkable half: 0; at the edge about half the blur;
+  // deeper inside the obstacle: more, and still rising 15 px in.
+  EXPECT_NEAR(d.at<float>(20, 5), 0.0f, 1e-4);
+  EXPECT_GT(d.at<float>(20, 19), 0.2f);
+  EXPECT_GT(d.at<float>(20, 25), d.at<float>(20, 21));
+  EXPECT_GT(d.at<float>(20, 35), d.at<float>(20, 30));
+  EXPECT_NEAR(d.at<float>(20, 35) - d.at<float>(20, 34), 1.0f / 8, 0.02f);
+  // Unlabelled rows count as walkable.
+  EXPECT_NEAR(d.at<float>(0, 35), 0.0f, 0.05f);
+  // A float layer (as the trainer holds them) gives the same image.
+  cv::Mat wf, of;
+  walkable.convertTo(wf, CV_32F);
+  obstacle.convertTo(of, CV_32F);
+  EXPECT_EQ(cv::norm(OffWalkableDensity(wf, of, 2.0), d, cv::NORM_INF), 0.0);
+}
+
 }  // namespace
 }  // namespace dcm::maps

@@ -1,5 +1,8 @@
 #include "predictor/losses.h"
 
+#include <algorithm>
+#include <vector>
+
 namespace dcm::predictor {
 namespace {
 
@@ -98,6 +101,36 @@ GeneratorLossTerms TotalGeneratorLoss(const ModelConfig& config,
             config.w_sparsity * t.sparsity + config.w_score * t.score +
             config.w_traj * t.traj;
   return t;
+}
+
+torch::Tensor OffWalkableLoss(const torch::Tensor& abs, const torch::Tensor& scene,
+                              const std::vector<torch::Tensor>& density) {
+  TORCH_CHECK(abs.dim() >= 2 && abs.size(-1) == 2, "abs must be [..., B, 2]");
+  const int64_t agents = abs.size(-2);
+  TORCH_CHECK(scene.dim() == 1 && scene.size(0) == agents, "scene must be [B]");
+  // [B, R, 2]: every point of agent b in row b.
+  const torch::Tensor points = abs.reshape({-1, agents, 2}).transpose(0, 1);
+  torch::Tensor total = torch::zeros({}, abs.options());
+  for (size_t s = 0; s < density.size(); ++s) {
+    if (!density[s].defined()) continue;
+    const torch::Tensor rows = (scene == static_cast<int64_t>(s)).nonzero().view(-1);
+    if (rows.numel() == 0) continue;
+    const torch::Tensor& d = density[s];  // [H, W]
+    const double h = static_cast<double>(d.size(0)), w = static_cast<double>(d.size(1));
+    const torch::Tensor p = points.index_select(0, rows).reshape({1, -1, 1, 2});
+    // align_corners: -1 and 1 are the centres of the first and last pixels.
+    const torch::Tensor grid = torch::stack(
+        {p.select(-1, 0) * (2.0 / std::max(w - 1, 1.0)) - 1,
+         p.select(-1, 1) * (2.0 / std::max(h - 1, 1.0)) - 1}, -1);
+    const torch::Tensor v = torch::nn::functional::grid_sample(
+        d.view({1, 1, d.size(0), d.size(1)}).to(abs.dtype()), grid,
+        torch::nn::functional::GridSampleFuncOptions()
+            .mode(torch::kBilinear)
+            .padding_mode(torch::kZeros)
+            .align_corners(true));
+    total = total + v.sum();
+  }
+  return total / static_cast<double>(abs.numel() / 2);
 }
 
 }  // namespace dcm::predictor

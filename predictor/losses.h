@@ -5,6 +5,8 @@
 
 #include <torch/torch.h>
 
+#include <vector>
+
 #include "predictor/map_auxiliary.h"
 #include "predictor/model_config.h"
 
@@ -45,6 +47,16 @@ torch::Tensor VarietyL2Loss(const torch::Tensor& pred_rel_k,
                             const torch::Tensor& seq_start_end,
                             bool in_pixels = true, bool per_window = true,
                             bool ade = false, double mean_weight = 0.0);
+
+// The off-walkable loss: the mean over all points of the density of each
+// point's scene at the point (bilinear; 0 outside the image, where the
+// labels say nothing); the densities are maps::OffWalkableDensity images
+// [H, W] in the scene's map pixels. Arguments:
+// abs [..., B, 2] absolute pixel positions (x = column, y = row), e.g. the
+// K samples' [K, P, B, 2]; scene [B] int64 indices into `density` (an
+// undefined density contributes 0). Differentiable in abs.
+torch::Tensor OffWalkableLoss(const torch::Tensor& abs, const torch::Tensor& scene,
+                              const std::vector<torch::Tensor>& density);
 
 // The weighted terms of L_G and their sum (for logging: each is the
 // unweighted term; total = sum of w_i * term_i).

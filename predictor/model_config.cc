@@ -53,6 +53,8 @@ namespace {
   X(variety_per_agent, bool)       \
   X(variety_mean_weight, double)   \
   X(mode_first_sample, bool)       \
+  X(w_off_walkable, double)        \
+  X(off_walkable_sigma_px, double) \
   X(d_real_label, double)          \
   X(d_fake_label, double)          \
   X(g_target_label, double)
@@ -142,6 +144,8 @@ absl::Status ValidateModelConfig(const ModelConfig& c) {
     return Bad("map_predictor_grad", "must be in [0, 1]");
   if (c.use_labels && !c.use_maps)
     return Bad("use_labels", "requires use_maps");
+  if (!(c.off_walkable_sigma_px > 0.0 && c.off_walkable_sigma_px <= 50.0))
+    return Bad("off_walkable_sigma_px", "must be in (0, 50]");
   struct W {
     const char* name;
     double v;
@@ -149,7 +153,8 @@ absl::Status ValidateModelConfig(const ModelConfig& c) {
   for (const W& w : {W{"w_image", c.w_image}, W{"w_labels", c.w_labels},
                      W{"w_sparsity", c.w_sparsity}, W{"w_score", c.w_score},
                      W{"w_traj", c.w_traj},
-                     W{"variety_mean_weight", c.variety_mean_weight}}) {
+                     W{"variety_mean_weight", c.variety_mean_weight},
+                     W{"w_off_walkable", c.w_off_walkable}}) {
     if (!(w.v >= 0.0) || !std::isfinite(w.v))
       return Bad(w.name, "must be finite and >= 0");
   }

@@ -156,6 +156,14 @@ struct ModelConfig {
   // for K gets it plus K-1 alternatives. false = every sample random
   // (Social GAN).
   bool mode_first_sample = false;
+  // Weight of the off-walkable loss (predictor::OffWalkableLoss): every
+  // point of every sample drawn in training is scored on a penalty image
+  // of the scene's label layers (maps::OffWalkableDensity; the labels the
+  // map's L_labels sees, so no more than the paper's partial labels), and
+  // the mean is added to L_G with this weight. 0 = off (the paper).
+  double w_off_walkable = 0.0;
+  // The Gaussian of that penalty image, in pixels.
+  double off_walkable_sigma_px = 3.0;
   // BCE targets. d_real_label < 1 is one-sided label smoothing; fake and
   // generator targets are deterministic (docs/model.md, SGAN bug G2).
   double d_real_label = 0.9;

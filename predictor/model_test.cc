@@ -1026,6 +1026,32 @@ TEST(LossesTest, AdeLossIsTheMeanPositionError) {
   EXPECT_NEAR(exact.grad().abs().max().item<double>(), 0.0, 1e-6);
 }
 
+TEST(LossesTest, OffWalkableLossReadsEachAgentsSceneAtItsPoints) {
+  // Scene 0: density 1 on column 2 of a 4 x 5 image; scene 1: none.
+  torch::Tensor d0 = torch::zeros({4, 5});
+  d0.select(1, 2).fill_(1);
+  const std::vector<torch::Tensor> density = {d0, torch::Tensor()};
+  // Agents 0, 1 in scene 0, agent 2 in scene 1; two steps each.
+  torch::Tensor abs = torch::tensor({{{2.0f, 1.0f}, {0.0f, 0.0f}, {2.0f, 1.0f}},
+                                     {{1.5f, 2.0f}, {9.0f, 1.0f}, {2.0f, 2.0f}}})
+                          .requires_grad_(true);  // [P=2, B=3, 2]
+  const torch::Tensor scene = torch::tensor({0, 0, 1}, torch::kLong);
+  const torch::Tensor loss = OffWalkableLoss(abs, scene, density);
+  // On the column: 1; half way to it: 0.5; away, outside the image, or in
+  // a scene without a density: 0. Mean over the 6 points.
+  EXPECT_NEAR(loss.item<double>(), (1.0 + 0.5) / 6, 1e-6);
+  loss.backward();
+  // Half way, the gradient in x points up the slope (towards the column):
+  // descending it moves the point away.
+  EXPECT_NEAR(abs.grad()[1][0][0].item<double>(), 1.0 / 6, 1e-6);
+  EXPECT_NEAR(abs.grad()[1][0][1].item<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(abs.grad()[1][2][0].item<double>(), 0.0, 1e-6);  // scene 1
+  // K samples [K, P, B, 2] are the same points as their concatenation.
+  const torch::Tensor two = torch::stack({abs.detach(), abs.detach()});
+  EXPECT_NEAR(OffWalkableLoss(two, scene, density).item<double>(),
+              (1.0 + 0.5) / 6, 1e-6);
+}
+
 TEST(LossesTest, VarietyTakesMinimumPerWindow) {
   torch::manual_seed(15);
   const torch::Tensor sse =

@@ -140,6 +140,8 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.variety_per_agent >= 0) c.variety_per_agent = o.variety_per_agent == 1;
   if (o.variety_mean_weight >= 0) c.variety_mean_weight = o.variety_mean_weight;
   if (o.mode_first_sample >= 0) c.mode_first_sample = o.mode_first_sample == 1;
+  if (o.w_off_walkable >= 0) c.w_off_walkable = o.w_off_walkable;
+  if (o.off_walkable_sigma_px > 0) c.off_walkable_sigma_px = o.off_walkable_sigma_px;
   if (o.noise_dim >= 0) c.noise_dim = o.noise_dim;
   if (o.noise_mix == "global") {
     c.noise_mix = predictor::NoiseMix::kGlobal;

@@ -33,6 +33,9 @@ struct TrainCommandOptions {
   int variety_per_agent = -1;
   // ModelConfig::variety_mean_weight when >= 0.
   double variety_mean_weight = -1;
+  // ModelConfig::w_off_walkable / off_walkable_sigma_px when >= 0 / > 0.
+  double w_off_walkable = -1;
+  double off_walkable_sigma_px = -1;
   // ModelConfig::mode_first_sample when 0 / 1; -1 keeps the row's.
   int mode_first_sample = -1;
   // ModelConfig::noise_dim when >= 0; noise_mix "global" / "per-agent"

@@ -20,6 +20,7 @@
 #include "common/file.h"
 #include "common/rng.h"
 #include "common/status.h"
+#include "maps/labels.h"
 #include "maps/render.h"
 #include "predictor/deep_context_model.h"
 #include "predictor/losses.h"
@@ -346,6 +347,7 @@ nlohmann::json HistoryJson(const std::vector<EpochStats>& history) {
                  {"image", e.image},
                  {"labels", e.labels},
                  {"sparsity", e.sparsity},
+                 {"off_walkable", e.off_walkable},
                  {"val_ade", e.val_ade},
                  {"val_fde", e.val_fde},
                  {"val_min_ade", e.val_min_ade},
@@ -368,6 +370,7 @@ std::vector<EpochStats> HistoryFromJson(const nlohmann::json& j) {
     s.image = e.value("image", 0.0);
     s.labels = e.value("labels", 0.0);
     s.sparsity = e.value("sparsity", 0.0);
+    s.off_walkable = e.value("off_walkable", 0.0);
     s.val_ade = e.value("val_ade", 0.0);
     s.val_fde = e.value("val_fde", 0.0);
     s.val_min_ade = e.value("val_min_ade", 0.0);
@@ -503,6 +506,21 @@ absl::StatusOr<TrainResult> TrainImpl(
     }
   }
 
+  // The off-walkable loss's penalty images, from the same label layers.
+  std::vector<torch::Tensor> off_walkable(scenes.size());
+  if (config.w_off_walkable > 0) {
+    for (size_t s = 0; s < scenes.size(); ++s) {
+      const int h = scenes[s].height, w = scenes[s].width;
+      if (scenes[s].labels.size() != static_cast<size_t>(2) * h * w) continue;
+      float* labels = const_cast<float*>(scenes[s].labels.data());
+      cv::Mat density = maps::OffWalkableDensity(
+          cv::Mat(h, w, CV_32F, labels),
+          cv::Mat(h, w, CV_32F, labels + static_cast<size_t>(h) * w),
+          config.off_walkable_sigma_px);
+      off_walkable[s] = torch::from_blob(density.ptr<float>(), {h, w}).clone();
+    }
+  }
+
   std::unique_ptr<torch::optim::Adam> g_opt = MakeGeneratorOptimizer(
       *model, options.g_learning_rate, options.map_learning_rate_scale,
       options.map_weight_decay);
@@ -625,6 +643,7 @@ absl::StatusOr<TrainResult> TrainImpl(
         }
       }
       StepOptions step;
+      step.off_walkable = &off_walkable;
       TrajectoryBatch batch;
       if (!mine.empty()) {
         batch = BuildBatch(mine, scales, config.obs_len, config.pred_len,
@@ -655,13 +674,14 @@ absl::StatusOr<TrainResult> TrainImpl(
       stats.image += losses.image;
       stats.labels += losses.labels;
       stats.sparsity += losses.sparsity;
+      stats.off_walkable += losses.off_walkable;
       stats.windows += static_cast<int64_t>(refs.size());
       ShowProgress(shown, epoch, b + 1, num_batches, stats.d_loss / (b + 1),
                    stats.g_total / (b + 1), epoch_start);
     }
     for (double* v :
          {&stats.d_loss, &stats.g_total, &stats.g_score, &stats.g_traj,
-          &stats.image, &stats.labels, &stats.sparsity}) {
+          &stats.image, &stats.labels, &stats.sparsity, &stats.off_walkable}) {
       *v /= static_cast<double>(num_batches);
     }
     if (comm != nullptr) {
@@ -720,10 +740,14 @@ absl::StatusOr<TrainResult> TrainImpl(
     spdlog::info(
         "[{}] epoch {}/{} {:.1f}s  D {:.3f}  G {:.3f} (score {:.3f} traj "
         "{:.1f} img {:.3f} lab "
-        "{:.3f} sp {:.4f})  val ADE/FDE {:.2f}/{:.2f} px{}{}",
+        "{:.3f} sp {:.4f}{})  val ADE/FDE {:.2f}/{:.2f} px{}{}",
         options.run_name, epoch, options.epochs, stats.seconds, stats.d_loss,
         stats.g_total, stats.g_score, stats.g_traj, stats.image, stats.labels,
-        stats.sparsity, stats.val_ade, stats.val_fde,
+        stats.sparsity,
+        config.w_off_walkable > 0
+            ? absl::StrFormat(" walk %.4f", stats.off_walkable)
+            : std::string(),
+        stats.val_ade, stats.val_fde,
         select_best_of ? absl::StrFormat("  best-of-%d %.2f/%.2f px",
                                          best_of_k,
                                          stats.val_min_ade, stats.val_min_fde)
@@ -1030,7 +1054,7 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
     if (comm != nullptr) ShareAuxPatches(*model.maps(), aux, config, *comm);
   }
   g_opt.zero_grad();
-  torch::Tensor traj, score;
+  torch::Tensor traj, score, off_walkable, all_samples;
   if (has_batch) {
     const auto noise = [&options](size_t k) {
       return k < options.g_noise.size() ? options.g_noise[k] : torch::Tensor();
@@ -1048,6 +1072,7 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
       const torch::Tensor samples =
           model.generator()->ForwardSamples(batch, maps, config.best_k, z);
       pred_rel = samples[config.best_k - 1];
+      all_samples = samples;
       // With mode_first_sample, sample 0 (z = 0) is the point prediction:
       // the plain L_traj; the variety loss covers the random samples.
       const bool mode = config.mode_first_sample && z.defined();
@@ -1067,6 +1092,14 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
                                          config.traj_loss_in_pixels,
                                          config.traj_loss_ade);
     }
+    if (config.w_off_walkable > 0 && options.off_walkable != nullptr) {
+      // Every sample's points, absolute: [K, P, B, 2] (or [P, B, 2]).
+      const torch::Tensor& rel = all_samples.defined() ? all_samples : pred_rel;
+      const torch::Tensor last = batch.obs_abs.select(0, batch.obs_abs.size(0) - 1);
+      const torch::Tensor abs = last + rel.cumsum(rel.dim() - 3);
+      off_walkable = local(
+          predictor::OffWalkableLoss(abs, batch.scene, *options.off_walkable));
+    }
     const torch::Tensor g_logits = model.discriminator()->forward(
         predictor::FullFakeAbs(batch, pred_rel),
         predictor::FullFakeRel(batch, pred_rel), batch, maps);
@@ -1079,11 +1112,14 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
   }
   const predictor::GeneratorLossTerms terms =
       predictor::TotalGeneratorLoss(config, aux_losses, score, traj);
-  if (terms.total.requires_grad()) terms.total.backward();
+  torch::Tensor total = terms.total;
+  if (off_walkable.defined()) total = total + config.w_off_walkable * off_walkable;
+  if (total.requires_grad()) total.backward();
   torch::Tensor score_sum = scalar(terms.score), traj_sum = scalar(terms.traj);
+  torch::Tensor walk_sum = scalar(off_walkable);
   if (comm != nullptr) {
-    AllReduceGradients(model.generator()->parameters(), {score_sum, traj_sum},
-                       *comm);
+    AllReduceGradients(model.generator()->parameters(),
+                       {score_sum, traj_sum, walk_sum}, *comm);
     // Only a map's owner updates it: drop what the other ranks' copies got
     // from the auxiliary losses (Adam skips undefined gradients).
     if (config.use_maps) {
@@ -1125,11 +1161,13 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
   losses.image = value(terms.image);
   losses.labels = value(terms.labels);
   losses.sparsity = value(terms.sparsity);
+  losses.off_walkable = walk_sum.item<double>();
   losses.g_total = config.w_image * losses.image +
                    config.w_labels * losses.labels +
                    config.w_sparsity * losses.sparsity +
                    config.w_score * losses.g_score +
-                   config.w_traj * losses.g_traj;
+                   config.w_traj * losses.g_traj +
+                   config.w_off_walkable * losses.off_walkable;
   return losses;
 }
 

@@ -98,6 +98,8 @@ struct EpochStats {
   int epoch = 0;
   double d_loss = 0, g_total = 0, g_score = 0, g_traj = 0;
   double image = 0, labels = 0, sparsity = 0;
+  // The off-walkable loss (0 unless ModelConfig::w_off_walkable > 0).
+  double off_walkable = 0;
   double val_ade = 0, val_fde = 0;
   // Best-of-K validation errors (K = TrainOptions::select_best_of; 0 when
   // off).

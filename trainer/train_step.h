@@ -39,12 +39,17 @@ struct StepOptions {
   std::vector<torch::Tensor> g_noise;
   // Data-parallel step; null = single process.
   const ParallelStep* parallel = nullptr;
+  // Per scene the off-walkable penalty image [H, W] (maps::OffWalkableDensity;
+  // undefined for a scene without labels), used when the config's
+  // w_off_walkable > 0; null = none.
+  const std::vector<torch::Tensor>* off_walkable = nullptr;
 };
 
 // The unweighted loss terms of one step (0 for inactive terms).
 struct StepLosses {
   double d_loss = 0, g_total = 0, g_score = 0, g_traj = 0;
   double image = 0, labels = 0, sparsity = 0;
+  double off_walkable = 0;
 };
 
 // Returns Adam over the generator's parameters in two groups: the networks

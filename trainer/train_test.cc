@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -277,6 +278,39 @@ TEST_F(TrainTest, VarietyTwinSelectsOnBestOfKAndSamplesSpreadAroundTheMode) {
       spread += Distance(sample[i].back(), mean) / 6;
     EXPECT_GT(spread, 1e-3) << "agent " << i;
   }
+}
+
+// The off-walkable loss (ModelConfig::w_off_walkable) is computed on the
+// scene's label layers, logged per epoch, and weighted it lowers itself:
+// the same run with a negligible weight (logged, no pull) ends with more
+// of its samples' density on labelled obstacles.
+TEST_F(TrainTest, OffWalkableLossIsLoggedAndWeightedLowersItself) {
+  const auto run = [](const std::string& name, double weight) {
+    TrainOptions options = SmallRun(name, 2);
+    auto config = predictor::ModelConfigForRow("ours-20v");
+    EXPECT_TRUE(config.ok());
+    const predictor::ModelConfig small = options.model;
+    options.model = *config;
+    options.model.resnet_base_width = small.resnet_base_width;
+    options.model.aux_patches_per_scene = small.aux_patches_per_scene;
+    options.model.best_k = 4;
+    options.model.w_off_walkable = weight;
+    return Train(*training_, options);
+  };
+  auto free = run("walk_free", 1e-9);
+  auto pulled = run("walk_pulled", 5000);
+  ASSERT_TRUE(free.ok()) << free.status();
+  ASSERT_TRUE(pulled.ok()) << pulled.status();
+  const EpochStats& f = free->history.back();
+  const EpochStats& p = pulled->history.back();
+  std::printf("off-walkable loss after 2 epochs: weight 1e-9 %.5f, weight 5000 %.5f\n",
+              f.off_walkable, p.off_walkable);
+  EXPECT_GT(f.off_walkable, 0);
+  EXPECT_LT(p.off_walkable, f.off_walkable);
+  // Off by default, and then not computed.
+  auto off = Train(*training_, SmallRun("walk_off", 1));
+  ASSERT_TRUE(off.ok()) << off.status();
+  EXPECT_EQ(off->history.back().off_walkable, 0);
 }
 
 TEST_F(TrainTest, CorruptOrMismatchedCheckpointsFailCleanly) {

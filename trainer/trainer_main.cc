@@ -100,6 +100,13 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--variety-mean-weight", o->variety_mean_weight,
                   "With --best-k > 1: add this weight x the mean of the k "
                   "samples' L_traj to the variety loss (0 = Social GAN's)");
+  cmd->add_option("--w-off-walkable", o->w_off_walkable,
+                  "Weight of the off-walkable loss: every training sample's "
+                  "points scored on the scene's labels (0 = off, the paper)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--off-walkable-sigma", o->off_walkable_sigma_px,
+                  "Blur of the off-walkable penalty image, pixels (default 3)")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--mode-first-sample", o->mode_first_sample,
                   "1: sample 0 of every prediction is the noise's mode (z = "
                   "0), the model's point prediction; 0: all samples random")
