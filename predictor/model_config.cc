@@ -55,6 +55,7 @@ namespace {
   X(mode_first_sample, bool)       \
   X(w_off_walkable, double)        \
   X(off_walkable_sigma_px, double) \
+  X(off_walkable_random_only, bool) \
   X(d_real_label, double)          \
   X(d_fake_label, double)          \
   X(g_target_label, double)

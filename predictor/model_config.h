@@ -164,6 +164,9 @@ struct ModelConfig {
   double w_off_walkable = 0.0;
   // The Gaussian of that penalty image, in pixels.
   double off_walkable_sigma_px = 3.0;
+  // With mode_first_sample and best_k > 1: score only the random samples
+  // (1..k-1), leaving the mode, the point prediction, to L_traj.
+  bool off_walkable_random_only = false;
   // BCE targets. d_real_label < 1 is one-sided label smoothing; fake and
   // generator targets are deterministic (docs/model.md, SGAN bug G2).
   double d_real_label = 0.9;

@@ -142,6 +142,8 @@ absl::StatusOr<predictor::ModelConfig> RowConfig(const TrainCommandOptions& o) {
   if (o.mode_first_sample >= 0) c.mode_first_sample = o.mode_first_sample == 1;
   if (o.w_off_walkable >= 0) c.w_off_walkable = o.w_off_walkable;
   if (o.off_walkable_sigma_px > 0) c.off_walkable_sigma_px = o.off_walkable_sigma_px;
+  if (o.off_walkable_random_only >= 0)
+    c.off_walkable_random_only = o.off_walkable_random_only == 1;
   if (o.noise_dim >= 0) c.noise_dim = o.noise_dim;
   if (o.noise_mix == "global") {
     c.noise_mix = predictor::NoiseMix::kGlobal;

@@ -36,6 +36,8 @@ struct TrainCommandOptions {
   // ModelConfig::w_off_walkable / off_walkable_sigma_px when >= 0 / > 0.
   double w_off_walkable = -1;
   double off_walkable_sigma_px = -1;
+  // ModelConfig::off_walkable_random_only when 0 / 1; -1 keeps the row's.
+  int off_walkable_random_only = -1;
   // ModelConfig::mode_first_sample when 0 / 1; -1 keeps the row's.
   int mode_first_sample = -1;
   // ModelConfig::noise_dim when >= 0; noise_mix "global" / "per-agent"

@@ -1093,8 +1093,13 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
                                          config.traj_loss_ade);
     }
     if (config.w_off_walkable > 0 && options.off_walkable != nullptr) {
-      // Every sample's points, absolute: [K, P, B, 2] (or [P, B, 2]).
-      const torch::Tensor& rel = all_samples.defined() ? all_samples : pred_rel;
+      // Every sample's points, absolute: [K, P, B, 2] (or [P, B, 2]);
+      // without the mode if asked.
+      torch::Tensor rel = all_samples.defined() ? all_samples : pred_rel;
+      if (config.off_walkable_random_only && config.mode_first_sample &&
+          all_samples.defined()) {
+        rel = rel.slice(0, 1);
+      }
       const torch::Tensor last = batch.obs_abs.select(0, batch.obs_abs.size(0) - 1);
       const torch::Tensor abs = last + rel.cumsum(rel.dim() - 3);
       off_walkable = local(

@@ -285,7 +285,8 @@ TEST_F(TrainTest, VarietyTwinSelectsOnBestOfKAndSamplesSpreadAroundTheMode) {
 // the same run with a negligible weight (logged, no pull) ends with more
 // of its samples' density on labelled obstacles.
 TEST_F(TrainTest, OffWalkableLossIsLoggedAndWeightedLowersItself) {
-  const auto run = [](const std::string& name, double weight) {
+  const auto run = [](const std::string& name, double weight,
+                      bool random_only = false) {
     TrainOptions options = SmallRun(name, 2);
     auto config = predictor::ModelConfigForRow("ours-20v");
     EXPECT_TRUE(config.ok());
@@ -295,6 +296,7 @@ TEST_F(TrainTest, OffWalkableLossIsLoggedAndWeightedLowersItself) {
     options.model.aux_patches_per_scene = small.aux_patches_per_scene;
     options.model.best_k = 4;
     options.model.w_off_walkable = weight;
+    options.model.off_walkable_random_only = random_only;
     return Train(*training_, options);
   };
   auto free = run("walk_free", 1e-9);
@@ -307,6 +309,12 @@ TEST_F(TrainTest, OffWalkableLossIsLoggedAndWeightedLowersItself) {
               f.off_walkable, p.off_walkable);
   EXPECT_GT(f.off_walkable, 0);
   EXPECT_LT(p.off_walkable, f.off_walkable);
+  // Without the mode the term scores the random samples only: the same
+  // negligible weight, another value.
+  auto random = run("walk_random", 1e-9, /*random_only=*/true);
+  ASSERT_TRUE(random.ok()) << random.status();
+  EXPECT_GT(random->history.back().off_walkable, 0);
+  EXPECT_NE(random->history.back().off_walkable, f.off_walkable);
   // Off by default, and then not computed.
   auto off = Train(*training_, SmallRun("walk_off", 1));
   ASSERT_TRUE(off.ok()) << off.status();

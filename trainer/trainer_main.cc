@@ -107,6 +107,10 @@ CLI::Option* AddLearnedFlags(CLI::App* cmd,
   cmd->add_option("--off-walkable-sigma", o->off_walkable_sigma_px,
                   "Blur of the off-walkable penalty image, pixels (default 3)")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--off-walkable-random-only", o->off_walkable_random_only,
+                  "1: the off-walkable loss skips the mode (sample 0 with "
+                  "--mode-first-sample 1)")
+      ->check(CLI::Range(0, 1));
   cmd->add_option("--mode-first-sample", o->mode_first_sample,
                   "1: sample 0 of every prediction is the noise's mode (z = "
                   "0), the model's point prediction; 0: all samples random")
