@@ -32,7 +32,10 @@ namespace dcm::predictor {
 // records, pickles of a few KB and code files of a few KB.
 struct ArchiveLimits {
   int64_t max_records = 100000;
-  int64_t max_pickle_bytes = 64 << 20;
+  // The model of the unpickler keeps ~100 bytes per opcode (LibTorch ~16)
+  // and copies short strings on a GET: this bounds what a hostile pickle
+  // can make it hold to a few hundred MB. Ours are 2-50 KB.
+  int64_t max_pickle_bytes = 1 << 20;
   // A deflated record (LibTorch deflates only its code/*.py files).
   int64_t max_deflated_bytes = 4 << 20;
   // Nesting of tuples, lists, dicts and objects in a pickle: LibTorch

@@ -279,6 +279,17 @@ TEST(CheckTorchArchiveTest, RefusesABadPickleNamingItsRecord) {
   EXPECT_THAT(s.message(), HasSubstr("record archive/data.pkl: storage '0' declares 5"));
 }
 
+TEST(CheckTorchArchiveTest, BoundsThePickleSize) {
+  testing::TempDir dir;
+  const std::string file = dir.path() + "/a.pt";
+  WriteZip(file, TensorArchive());
+  ArchiveLimits limits;
+  limits.max_pickle_bytes = 40;
+  EXPECT_THAT(CheckTorchArchive(file, limits).message(),
+              HasSubstr("archive/data.pkl is a pickle of"));
+  EXPECT_TRUE(CheckTorchArchive(file).ok());  // the default: 1 MB
+}
+
 TEST(CheckTorchArchiveTest, BoundsWhatADeflatedRecordMayInflateTo) {
   testing::TempDir dir;
   const std::string file = dir.path() + "/a.pt";

@@ -25,6 +25,9 @@ namespace {
 using Kind = PickleKind;
 using Value = PickleValue;
 
+// Strings longer than this keep no text (each GET copies it).
+constexpr uint64_t kMaxKeptText = 256;
+
 // The opcodes LibTorch 1.13's Unpickler runs (pickler.h's PickleOpCode).
 enum Op : uint8_t {
   kMark = '(',
@@ -414,7 +417,7 @@ absl::Status PickleChecker::Step(uint8_t op) {
       v.kind = Kind::kString;
       // Keys, locations and names are short; a long string's text is not
       // needed by any check.
-      if (n <= 1024) v.text = std::string(bytes_.substr(pos_, n));
+      if (n <= kMaxKeptText) v.text = std::string(bytes_.substr(pos_, n));
       pos_ += n;
       return Push(std::move(v));
     }
