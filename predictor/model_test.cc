@@ -1107,6 +1107,12 @@ TEST(RelativeToAbsoluteTest, CumulativeSum) {
   EXPECT_TRUE(torch::equal(
       abs,
       torch::tensor({11.f, 22.f, 14.f, 26.f, 19.f, 32.f}).view({3, 1, 2})));
+  // K samples [K, T, B, 2]: each sample on its own.
+  const torch::Tensor k = RelativeToAbsolute(torch::stack({rel, -rel}),
+                                             torch::tensor({{10.f, 20.f}}));
+  EXPECT_TRUE(torch::equal(k[0], abs));
+  EXPECT_TRUE(torch::equal(
+      k[1], torch::tensor({9.f, 18.f, 6.f, 14.f, 1.f, 8.f}).view({3, 1, 2})));
 }
 
 TEST(ValidateBatchTest, NamesTheBadField) {

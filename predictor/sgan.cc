@@ -120,11 +120,11 @@ DCM_PIXELWISE_CLONES void PixelwiseMlp(
 
 torch::Tensor RelativeToAbsolute(const torch::Tensor& rel,
                                  const torch::Tensor& start) {
-  TORCH_CHECK(rel.dim() == 3 && rel.size(2) == 2,
-              "RelativeToAbsolute: rel must be [T, B, 2]");
-  TORCH_CHECK(start.dim() == 2 && start.size(0) == rel.size(1),
+  TORCH_CHECK(rel.dim() >= 3 && rel.size(-1) == 2,
+              "RelativeToAbsolute: rel must be [..., T, B, 2]");
+  TORCH_CHECK(start.dim() == 2 && start.size(0) == rel.size(-2),
               "RelativeToAbsolute: start must be [B, 2]");
-  return torch::cumsum(rel, 0) + start.unsqueeze(0);
+  return torch::cumsum(rel, rel.dim() - 3) + start;
 }
 
 torch::Tensor SampleNoise(const ModelConfig& config,

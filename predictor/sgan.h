@@ -20,7 +20,8 @@
 
 namespace dcm::predictor {
 
-// Returns absolute positions [T, B, 2] = start [B, 2] + cumsum_t rel [T, B, 2].
+// Returns absolute positions [..., T, B, 2] = start [B, 2] + cumsum_t rel
+// [..., T, B, 2] (leading dimensions, e.g. K samples, pass through).
 torch::Tensor RelativeToAbsolute(const torch::Tensor& rel,
                                  const torch::Tensor& start);
 

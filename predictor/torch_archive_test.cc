@@ -231,80 +231,84 @@ std::vector<Record> TensorArchive() {
           {"archive/version", "3\n"}};
 }
 
-TEST(CheckTorchArchiveTest, AcceptsAConsistentArchive) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  WriteZip(file, TensorArchive());
-  EXPECT_TRUE(CheckTorchArchive(file).ok()) << CheckTorchArchive(file);
+// A temporary directory and the archive path a.pt in it.
+class ArchiveFileTest : public ::testing::Test {
+ protected:
+  testing::TempDir dir_;
+  const std::string file_ = dir_.path() + "/a.pt";
+};
+class CheckTorchArchiveTest : public ArchiveFileTest {};
+class ReadTensorArchiveTest : public ArchiveFileTest {
+ protected:
+  // ReadTensorArchive's message for TensorArchive() with `data` as data.pkl.
+  std::string MessageWith(const Pickle& data) {
+    std::vector<Record> records = TensorArchive();
+    records[0].content = data.Stop();
+    WriteZip(file_, records);
+    return std::string(ReadTensorArchive(file_).status().message());
+  }
+};
+
+TEST_F(CheckTorchArchiveTest, AcceptsAConsistentArchive) {
+  WriteZip(file_, TensorArchive());
+  EXPECT_TRUE(CheckTorchArchive(file_).ok()) << CheckTorchArchive(file_);
 }
 
-TEST(CheckTorchArchiveTest, RefusesACorruptedRecordByItsCrc) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  WriteZip(file, TensorArchive());
-  std::string bytes = ReadAll(file);
+TEST_F(CheckTorchArchiveTest, RefusesACorruptedRecordByItsCrc) {
+  WriteZip(file_, TensorArchive());
+  std::string bytes = ReadAll(file_);
   const size_t at = bytes.find(std::string(16, '\x01'));
   ASSERT_NE(at, std::string::npos);
   bytes[at + 3] = '\x7f';  // LibTorch itself would load this as a weight
-  WriteAll(file, bytes);
-  const absl::Status s = CheckTorchArchive(file);
+  WriteAll(file_, bytes);
+  const absl::Status s = CheckTorchArchive(file_);
   EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
   EXPECT_THAT(s.message(), HasSubstr("record archive/data/0"));
   EXPECT_THAT(s.message(), HasSubstr("CRC"));
 }
 
-TEST(CheckTorchArchiveTest, RefusesATruncatedOrForeignFile) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  WriteZip(file, TensorArchive());
-  const std::string bytes = ReadAll(file);
-  WriteAll(file, bytes.substr(0, bytes.size() - 10));
-  EXPECT_EQ(CheckTorchArchive(file).code(), absl::StatusCode::kDataLoss);
-  WriteAll(file, "not a zip at all");
-  EXPECT_THAT(CheckTorchArchive(file).message(), HasSubstr("not a LibTorch archive"));
-  EXPECT_EQ(CheckTorchArchive(dir.path() + "/missing.pt").code(),
+TEST_F(CheckTorchArchiveTest, RefusesATruncatedOrForeignFile) {
+  WriteZip(file_, TensorArchive());
+  const std::string bytes = ReadAll(file_);
+  WriteAll(file_, bytes.substr(0, bytes.size() - 10));
+  EXPECT_EQ(CheckTorchArchive(file_).code(), absl::StatusCode::kDataLoss);
+  WriteAll(file_, "not a zip at all");
+  EXPECT_THAT(CheckTorchArchive(file_).message(), HasSubstr("not a LibTorch archive"));
+  EXPECT_EQ(CheckTorchArchive(dir_.path() + "/missing.pt").code(),
             absl::StatusCode::kNotFound);
 }
 
-TEST(CheckTorchArchiveTest, RefusesABadPickleNamingItsRecord) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
+TEST_F(CheckTorchArchiveTest, RefusesABadPickleNamingItsRecord) {
   std::vector<Record> records = TensorArchive();
   Pickle big;
   big.ModuleOf([](Pickle& p) { p.Str("w").Tensor("0", 5, {5}, {1}); });  // 20 bytes of 16
   records[0].content = big.Stop();
-  WriteZip(file, records);
-  const absl::Status s = CheckTorchArchive(file);
+  WriteZip(file_, records);
+  const absl::Status s = CheckTorchArchive(file_);
   EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
   EXPECT_THAT(s.message(), HasSubstr("record archive/data.pkl: storage '0' declares 5"));
 }
 
-TEST(CheckTorchArchiveTest, BoundsThePickleSize) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  WriteZip(file, TensorArchive());
+TEST_F(CheckTorchArchiveTest, BoundsThePickleSize) {
+  WriteZip(file_, TensorArchive());
   ArchiveLimits limits;
   limits.max_pickle_bytes = 40;
-  EXPECT_THAT(CheckTorchArchive(file, limits).message(),
+  EXPECT_THAT(CheckTorchArchive(file_, limits).message(),
               HasSubstr("archive/data.pkl is a pickle of"));
-  EXPECT_TRUE(CheckTorchArchive(file).ok());  // the default: 1 MB
+  EXPECT_TRUE(CheckTorchArchive(file_).ok());  // the default: 1 MB
 }
 
-TEST(CheckTorchArchiveTest, BoundsWhatADeflatedRecordMayInflateTo) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  WriteZip(file, TensorArchive());
+TEST_F(CheckTorchArchiveTest, BoundsWhatADeflatedRecordMayInflateTo) {
+  WriteZip(file_, TensorArchive());
   ArchiveLimits limits;
   limits.max_deflated_bytes = 1000;
-  EXPECT_THAT(CheckTorchArchive(file, limits).message(),
+  EXPECT_THAT(CheckTorchArchive(file_, limits).message(),
               HasSubstr("archive/code/__torch__.py inflates to 2000 bytes (limit 1000)"));
 }
 
-TEST(ReadTensorArchiveTest, ReturnsTheModulesTensorsAndTheirStorage) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  WriteZip(file, TensorArchive());
-  const auto tensors = ReadTensorArchive(file);
+TEST_F(ReadTensorArchiveTest, ReturnsTheModulesTensorsAndTheirStorage) {
+  WriteZip(file_, TensorArchive());
+  const auto tensors = ReadTensorArchive(file_);
   ASSERT_TRUE(tensors.ok()) << tensors.status();
   ASSERT_EQ(tensors->size(), 1u);
   const TensorSpec& w = tensors->at("w");
@@ -317,42 +321,27 @@ TEST(ReadTensorArchiveTest, ReturnsTheModulesTensorsAndTheirStorage) {
   EXPECT_EQ(*w.storage, std::string(16, '\x01'));
 }
 
-TEST(ReadTensorArchiveTest, RefusesAViewOutsideItsStorage) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  std::vector<Record> records = TensorArchive();
+TEST_F(ReadTensorArchiveTest, RefusesAViewOutsideItsStorage) {
   Pickle outside;  // 3 x 2 elements of a 4-element storage
   outside.ModuleOf([](Pickle& p) { p.Str("w").Tensor("0", 4, {3, 2}, {2, 1}); });
-  records[0].content = outside.Stop();
-  WriteZip(file, records);
-  EXPECT_THAT(ReadTensorArchive(file).status().message(),
+  EXPECT_THAT(MessageWith(outside),
               HasSubstr("a tensor view outside storage '0' of 4 elements"));
   Pickle stride;  // a stride that walks past the end
   stride.ModuleOf([](Pickle& p) { p.Str("w").Tensor("0", 4, {2}, {200}); });
-  records[0].content = stride.Stop();
-  WriteZip(file, records);
-  EXPECT_THAT(ReadTensorArchive(file).status().message(), HasSubstr("outside storage"));
+  EXPECT_THAT(MessageWith(stride), HasSubstr("outside storage"));
 }
 
-TEST(ReadTensorArchiveTest, RefusesWhatIsNotAModuleOfNamedTensors) {
-  testing::TempDir dir;
-  const std::string file = dir.path() + "/a.pt";
-  std::vector<Record> records = TensorArchive();
+TEST_F(ReadTensorArchiveTest, RefusesWhatIsNotAModuleOfNamedTensors) {
   Pickle dict;
   dict.Op('}');
-  records[0].content = dict.Stop();
-  WriteZip(file, records);
-  EXPECT_THAT(ReadTensorArchive(file).status().message(),
-              HasSubstr("does not hold a module with a state dict"));
+  EXPECT_THAT(MessageWith(dict), HasSubstr("does not hold a module with a state dict"));
   Pickle number;
   number.ModuleOf([](Pickle& p) { p.Str("w").Int(3); });
-  records[0].content = number.Stop();
-  WriteZip(file, records);
-  EXPECT_THAT(ReadTensorArchive(file).status().message(),
-              HasSubstr("attribute 0 is not a named tensor"));
+  EXPECT_THAT(MessageWith(number), HasSubstr("attribute 0 is not a named tensor"));
+  std::vector<Record> records = TensorArchive();
   records.erase(records.begin());
-  WriteZip(file, records);
-  EXPECT_THAT(ReadTensorArchive(file).status().message(),
+  WriteZip(file_, records);
+  EXPECT_THAT(ReadTensorArchive(file_).status().message(),
               HasSubstr("no record archive/data.pkl"));
 }
 

@@ -1055,6 +1055,7 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
   }
   g_opt.zero_grad();
   torch::Tensor traj, score, off_walkable, all_samples;
+  bool mode = false;  // sample 0 of all_samples is the mode (z = 0)
   if (has_batch) {
     const auto noise = [&options](size_t k) {
       return k < options.g_noise.size() ? options.g_noise[k] : torch::Tensor();
@@ -1075,7 +1076,7 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
       all_samples = samples;
       // With mode_first_sample, sample 0 (z = 0) is the point prediction:
       // the plain L_traj; the variety loss covers the random samples.
-      const bool mode = config.mode_first_sample && z.defined();
+      mode = config.mode_first_sample && z.defined();
       traj = predictor::VarietyL2Loss(
           mode ? samples.slice(0, 1) : samples, batch.pred_rel, batch.scale,
           batch.seq_start_end, config.traj_loss_in_pixels,
@@ -1096,12 +1097,9 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
       // Every sample's points, absolute: [K, P, B, 2] (or [P, B, 2]);
       // without the mode if asked.
       torch::Tensor rel = all_samples.defined() ? all_samples : pred_rel;
-      if (config.off_walkable_random_only && config.mode_first_sample &&
-          all_samples.defined()) {
-        rel = rel.slice(0, 1);
-      }
-      const torch::Tensor last = batch.obs_abs.select(0, batch.obs_abs.size(0) - 1);
-      const torch::Tensor abs = last + rel.cumsum(rel.dim() - 3);
+      if (config.off_walkable_random_only && mode) rel = rel.slice(0, 1);
+      const torch::Tensor abs = predictor::RelativeToAbsolute(
+          rel, batch.obs_abs.select(0, batch.obs_abs.size(0) - 1));
       off_walkable = local(
           predictor::OffWalkableLoss(abs, batch.scene, *options.off_walkable));
     }
