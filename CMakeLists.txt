@@ -75,7 +75,7 @@ endif()
 if(DCM_BUILD_TESTS)
   enable_testing()
   add_library(dcm_gtest_main STATIC tests/testing/gtest_main.cc)
-  target_link_libraries(dcm_gtest_main PUBLIC GTest::gtest)
+  target_link_libraries(dcm_gtest_main PUBLIC GTest::gtest PRIVATE dcm::common)
 endif()
 
 # The real ETH/UCY data root used by the data tests; absent -> those tests skip.

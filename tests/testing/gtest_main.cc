@@ -7,8 +7,12 @@
 //   - no test selected: exit 1, so a stale or mistyped filter fails;
 //   - every selected test skipped, none failed: exit 77, which ctest reports
 //     as skipped (SKIP_RETURN_CODE, cmake/DcmHelpers.cmake).
+// It allocates as the binaries do (common/allocator.h): the tests that train
+// models would otherwise fault their tensors' pages in on every step (an Ours
+// training epoch in MapsBenefitTest took 2.5x as long).
 #include <cstdio>
 
+#include "common/allocator.h"
 #include "gtest/gtest.h"
 
 namespace {
@@ -18,6 +22,7 @@ constexpr int kSkippedExitCode = 77;
 }  // namespace
 
 int main(int argc, char** argv) {
+  dcm::TuneAllocatorForTensors();
   testing::InitGoogleTest(&argc, argv);
   const int rc = RUN_ALL_TESTS();
   const testing::UnitTest& unit = *testing::UnitTest::GetInstance();
