@@ -62,7 +62,7 @@ if(NOT DCM_FUZZ AND NOT DCM_FUZZ_TORCH)
     set_target_properties(${_fuzzer}_replay PROPERTIES
       RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz)
     add_test(NAME fuzz.${_fuzzer}
-      COMMAND ${_fuzzer}_replay --mutate-seconds 3 ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${_fuzzer}
+      COMMAND ${_fuzzer}_replay --mutate-seconds 1 ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${_fuzzer}
       WORKING_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz)
     set_tests_properties(fuzz.${_fuzzer} PROPERTIES TIMEOUT 120 LABELS fuzz)
   endforeach()

@@ -67,12 +67,15 @@ set_tests_properties(python_client_test PROPERTIES
   TIMEOUT 300 FIXTURES_REQUIRED dcm_client_package)
 
 # Publishing under faults (scripts/publish-soak): a few SIGKILLed
-# publishes and uploads and full disks while a server serves; the full
-# soak (100 + 50 + 10 + 10 faults) is run by hand (README "Hardening").
+# publishes and uploads and full disks while a server serves Predict calls
+# 5 ms apart; the kill delays come from one unkilled run of each kind. The
+# full soak (100 + 50 + 10 + 10 faults, back-to-back load, medians of 3) is
+# run by hand (README "Hardening").
 add_test(NAME publish_soak.short
   COMMAND ${CMAKE_BINARY_DIR}/python_client/venv/bin/python
           ${PROJECT_SOURCE_DIR}/scripts/publish-soak --build-dir ${CMAKE_BINARY_DIR}
-          --publish-kills 6 --upload-kills 4 --disk-full 2 --seed 7)
+          --publish-kills 6 --upload-kills 4 --disk-full 2 --seed 7
+          --window-runs 1 --load-interval 0.005)
 set_tests_properties(publish_soak.short PROPERTIES
   TIMEOUT 300 FIXTURES_REQUIRED dcm_client_package LABELS soak)
 
