@@ -1,12 +1,17 @@
-# dcm_add_test(NAME name SOURCES ... DEPS ... [PER_SUITE])
+# dcm_add_test(NAME name SOURCES ... DEPS ... [PER_SUITE | ONE_PROCESS])
 # One GoogleTest executable registered with ctest: one ctest test per test
-# case, or with PER_SUITE one per test suite. PER_SUITE is for executables
-# linking LibTorch, whose every process start costs ~0.5-0.9 s of CPU: one
-# process per case spent ~2 minutes of the suite's CPU on starting torch.
+# case; with PER_SUITE one per test suite; with ONE_PROCESS one test, `name`,
+# running every case in a single process. PER_SUITE and ONE_PROCESS are for
+# executables linking LibTorch, whose every process start costs ~0.7 s of
+# CPU (its 286 shared libraries): one process per case spent ~2 minutes of
+# the suite's CPU on starting torch. ONE_PROCESS is for executables whose
+# suites each take about as long as that start (15 suites of
+# predictor_model_test took 16 s as 15 processes, 6 s as one); PER_SUITE
+# for those with suites of tens of seconds that ctest -j2 should spread.
 # main() is tests/testing/gtest_main.cc (fails a filter that selects nothing,
 # reports a suite whose every test skipped as skipped).
 function(dcm_add_test)
-  cmake_parse_arguments(T "PER_SUITE" "NAME" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(T "PER_SUITE;ONE_PROCESS" "NAME" "SOURCES;DEPS" ${ARGN})
   set(tsan_sources)
   if(DCM_SANITIZE MATCHES "thread")
     # Abseil's Mutex made visible to TSan (tests/testing/tsan_absl.cc).
@@ -21,7 +26,10 @@ function(dcm_add_test)
     DCM_TEST_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
     DCM_TEST_ETHUCY_ROOT="${DCM_ETHUCY_ROOT}")
   target_include_directories(${T_NAME} PRIVATE ${PROJECT_SOURCE_DIR})
-  if(T_PER_SUITE)
+  if(T_ONE_PROCESS)
+    add_test(NAME ${T_NAME} COMMAND ${T_NAME} WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+    set_tests_properties(${T_NAME} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1500)
+  elseif(T_PER_SUITE)
     set(ctest_file "${CMAKE_CURRENT_BINARY_DIR}/${T_NAME}_suites.cmake")
     add_custom_command(TARGET ${T_NAME} POST_BUILD
       COMMAND ${CMAKE_COMMAND} -DTEST_EXECUTABLE=$<TARGET_FILE:${T_NAME}>

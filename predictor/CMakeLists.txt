@@ -41,8 +41,9 @@ if(DCM_BUILD_TESTS)
     SOURCES torch_archive_test.cc constant_velocity_test.cc kalman_test.cc linear_predictor_test.cc metrics_test.cc
             sample_metrics_test.cc
     DEPS dcm::predictor PkgConfig::LIBZIP)
-  # All LibTorch tests in one executable (each torch process costs ~0.5 s).
-  dcm_add_test(NAME predictor_model_test PER_SUITE
+  # All LibTorch tests in one executable, run as one process (each torch
+  # process costs ~0.7 s to start).
+  dcm_add_test(NAME predictor_model_test ONE_PROCESS
     SOURCES model_config_test.cc model_test.cc model_training_test.cc
     DEPS dcm::model PkgConfig::LIBZIP)
   dcm_torch_sources(predictor_model_test model_test.cc model_training_test.cc)

@@ -28,9 +28,9 @@ if(DCM_BUILD_TESTS)
   dcm_add_test(NAME image_header_test
     SOURCES image_header_test.cc
     DEPS dcm_image_header dcm::opencv)
-  # Every serving test links LibTorch: one executable (each torch process
-  # costs ~0.5 s to start). dcm::trainer publishes the test checkpoints.
-  dcm_add_test(NAME serving_test PER_SUITE
+  # Every serving test links LibTorch: one executable, one process (each
+  # torch process costs ~0.7 s to start). dcm::trainer publishes the test checkpoints.
+  dcm_add_test(NAME serving_test ONE_PROCESS
     SOURCES engine_test.cc fallback_test.cc model_manager_test.cc
     DEPS dcm::serving dcm::trainer dcm::maps dcm::opencv)
   dcm_torch_sources(serving_test engine_test.cc model_manager_test.cc)

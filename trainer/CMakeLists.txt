@@ -59,12 +59,13 @@ add_executable(dcm-train trainer_main.cc)
 target_link_libraries(dcm-train PRIVATE dcm::trainer CLI11::CLI11)
 
 if(DCM_BUILD_TESTS)
-  dcm_add_test(NAME trainer_test PER_SUITE
+  # Links LibTorch through dcm::trainer; its suites take about a second each.
+  dcm_add_test(NAME trainer_test ONE_PROCESS
     SOURCES distributed_test.cc loo_test.cc plots_test.cc publish_test.cc readers_test.cc
             scene_spec_test.cc windows_test.cc
     DEPS dcm::trainer)
-  # The LibTorch training tests, in one executable (each torch process costs
-  # ~0.5 s to start).
+  # The LibTorch training tests, in one executable, one process per suite
+  # (each torch process costs ~0.7 s to start; the suites take 2-50 s).
   dcm_add_test(NAME trainer_model_test PER_SUITE
     SOURCES train_test.cc maps_benefit_test.cc uploaded_map_test.cc
     DEPS dcm::trainer dcm::serving dcm::store)
