@@ -53,9 +53,11 @@ endfunction()
 
 if(NOT DCM_FUZZ AND NOT DCM_FUZZ_TORCH)
   dcm_fuzz_parsers_library()
-  dcm_torch_fuzz_targets(_replay replay_main.cc)
+  # Compiled once for the 13 replay binaries.
+  add_library(dcm_fuzz_replay_main OBJECT replay_main.cc)
+  dcm_torch_fuzz_targets(_replay $<TARGET_OBJECTS:dcm_fuzz_replay_main>)
   foreach(_fuzzer ${DCM_PARSER_FUZZERS})
-    add_executable(${_fuzzer}_replay ${_fuzzer}.cc replay_main.cc)
+    add_executable(${_fuzzer}_replay ${_fuzzer}.cc $<TARGET_OBJECTS:dcm_fuzz_replay_main>)
     target_link_libraries(${_fuzzer}_replay PRIVATE dcm_fuzz_parsers)
   endforeach()
   foreach(_fuzzer ${DCM_PARSER_FUZZERS} ${DCM_TORCH_FUZZERS})
