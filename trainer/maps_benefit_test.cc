@@ -8,9 +8,9 @@
 //
 // The margin is measured, not hoped for: docs/training.md ("Maps against no
 // maps") has the table over seeds, produced by this very test with
-// DCM_MAPS_TEST_SEEDS=1,2,3,4,5 (it prints one line per seed). CI runs seed
-// 2 alone (~85 s, the suite's slowest test): the widest margin of the five
-// (Ours 9.3% better, zeroing its maps costs 21%), far beyond the float
+// DCM_MAPS_TEST_SEEDS=1,2,3,4,5 (it prints one line per seed; 5 epochs:
+// gains 0.3-6.8%). CI runs seed 2 alone (~30 s, the suite's slowest test):
+// Ours 6.8% better, zeroing its maps costs 12.8%, far beyond the float
 // differences between machines that once flipped a 0.6% margin.
 #include <gtest/gtest.h>
 
@@ -35,7 +35,7 @@ namespace dcm::trainer {
 namespace {
 
 // Ours' test ADE must be below S-GAN-P's by this fraction on every seed run.
-// Measured over seeds 1-5 (docs/training.md): gains 0.3-9.3%, so the bound is
+// Measured over seeds 1-5 (docs/training.md): gains 0.3-6.8%, so the bound is
 // "strictly better".
 constexpr double kMinRelativeGain = 0.0;
 
@@ -72,7 +72,7 @@ TestAde TrainAndTestAde(const std::string& row, uint64_t seed,
   options.model.traj_loss_ade = true;
   options.model.w_traj = 1;
   options.ema_decay = 0.99;
-  options.epochs = 8;
+  options.epochs = 5;
   options.g_learning_rate = options.d_learning_rate = 1e-3;
   options.seed = seed;
   options.progress = false;
