@@ -18,6 +18,21 @@ if(DCM_LINE_TABLES_ONLY)
   add_compile_options($<$<CONFIG:RelWithDebInfo>:-g1>)
 endif()
 
+# Unity builds: each target's sources are compiled in batches of up to 8,
+# one translation unit per batch, so the gRPC, Protobuf, Abseil, OpenCV and
+# GoogleTest headers nearly every source includes are parsed once per batch
+# rather than once per source (README, "Measured figures": build). An
+# edit recompiles its whole batch: -DDCM_UNITY_BUILD=OFF compiles each
+# source on its own. Names at namespace scope of a .cc file must therefore
+# be unique within its target.
+option(DCM_UNITY_BUILD "Compile each target's sources in batches (unity build)" ON)
+set(CMAKE_UNITY_BUILD ${DCM_UNITY_BUILD})
+if(DCM_UNITY_BUILD AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC takes a batch's included .cc files for headers and warns about their
+  # classes holding members of file-local types (the Impl idiom).
+  add_compile_options(-Wno-subobject-linkage)
+endif()
+
 option(DCM_BUILD_TESTS "Build the unit and end-to-end tests" ON)
 # libFuzzer targets of the input parsers (fuzz/, scripts/fuzz): clang only,
 # and then nothing else is built. The normal build leaves it OFF.

@@ -12,8 +12,9 @@
 namespace dcm::bench {
 namespace {
 
-// Nearest-rank quantile of `v` (sorted in place).
-double Quantile(std::vector<double>& v, double q) {
+// Nearest-rank quantile of `v` (sorted in place): the value at rank
+// ceil(q * n), where bench::Quantile (histogram.h) takes index floor(q * n).
+double NearestRankQuantile(std::vector<double>& v, double q) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
   const size_t rank = static_cast<size_t>(std::ceil(q * static_cast<double>(v.size())));
@@ -71,7 +72,7 @@ StageBreakdown Breakdown(const std::vector<TimedRequest>& requests) {
   if (timed.empty()) return b;
   std::vector<double> latency;
   for (const TimedRequest* r : timed) latency.push_back(r->latency_us);
-  const double p99_latency = Quantile(latency, 0.99);
+  const double p99_latency = NearestRankQuantile(latency, 0.99);
   std::array<std::vector<double>, kBreakdownStages.size()> columns;
   int inline_count = 0;
   for (const TimedRequest* r : timed) {
@@ -84,8 +85,8 @@ StageBreakdown Breakdown(const std::vector<TimedRequest>& requests) {
     }
   }
   for (size_t i = 0; i < columns.size(); ++i) {
-    b.p50[i] = Quantile(columns[i], 0.5);
-    b.p99[i] = Quantile(columns[i], 0.99);
+    b.p50[i] = NearestRankQuantile(columns[i], 0.5);
+    b.p99[i] = NearestRankQuantile(columns[i], 0.99);
     b.tail_mean[i] /= b.tail_requests;
   }
   b.inline_share = static_cast<double>(inline_count) / b.requests;

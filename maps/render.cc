@@ -13,11 +13,11 @@ namespace dcm::maps {
 namespace {
 
 // Subpixel precision of drawn coordinates: 1/16 pixel.
-constexpr int kShift = 4;
+constexpr int kDrawShift = 4;
 
 cv::Point ToFixed(Point2 p) {
-  return cv::Point(static_cast<int>(std::lround(p.x * (1 << kShift))),
-                   static_cast<int>(std::lround(p.y * (1 << kShift))));
+  return cv::Point(static_cast<int>(std::lround(p.x * (1 << kDrawShift))),
+                   static_cast<int>(std::lround(p.y * (1 << kDrawShift))));
 }
 
 // Points further out than this are not drawn (fixed-point overflow).
@@ -103,14 +103,14 @@ absl::Status DrawTracks(cv::Mat* image,
         const bool next = i + 1 < track.size() && Drawable(track[i + 1]);
         if (next) {
           cv::line(*image, ToFixed(track[i]), ToFixed(track[i + 1]), color,
-                   style.thickness, line_type, kShift);
+                   style.thickness, line_type, kDrawShift);
         } else if (!prev) {  // An isolated point.
           cv::line(*image, ToFixed(track[i]), ToFixed(track[i]), color,
-                   style.thickness, line_type, kShift);
+                   style.thickness, line_type, kDrawShift);
         }
         if (style.point_radius > 0) {
-          cv::circle(*image, ToFixed(track[i]), style.point_radius << kShift,
-                     color, cv::FILLED, line_type, kShift);
+          cv::circle(*image, ToFixed(track[i]), style.point_radius << kDrawShift,
+                     color, cv::FILLED, line_type, kDrawShift);
         }
       }
     }

@@ -32,8 +32,8 @@ using testing::PatchMask;
 using testing::RandomizeOutputLayer;
 using testing::SmallConfig;
 
-const auto* const kEnv =
-    ::testing::AddGlobalTestEnvironment(new testing::TorchThreadsEnvironment);
+// testing::TorchThreadsEnvironment is registered once for the executable, in
+// model_test.cc.
 
 std::unique_ptr<DeepContextModel> MakeModel(const ModelConfig& c,
                                             std::vector<MapSize> scenes,

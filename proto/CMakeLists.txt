@@ -22,5 +22,7 @@ endforeach()
 
 add_library(dcm_proto ${_dcm_proto_srcs})
 add_library(dcm::proto ALIAS dcm_proto)
+# protoc's generated sources each define the same file-local tables.
+set_target_properties(dcm_proto PROPERTIES UNITY_BUILD OFF)
 target_include_directories(dcm_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(dcm_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)

@@ -27,8 +27,8 @@ namespace {
 namespace fs = std::filesystem;
 using testing::TempDir;
 
-::testing::Environment* const kTorchEnv =
-    ::testing::AddGlobalTestEnvironment(new testing::TorchThreadsEnvironment);
+// testing::TorchThreadsEnvironment is registered once for the executable, in
+// engine_test.cc.
 
 class ModelManagerTest : public ::testing::Test {
  protected:

@@ -51,12 +51,7 @@ trainer::SceneData Head(const trainer::SceneData& scene, int64_t last_frame) {
   return head;
 }
 
-std::unique_ptr<grpc::ClientContext> Context(double seconds) {
-  auto c = std::make_unique<grpc::ClientContext>();
-  c->set_deadline(std::chrono::system_clock::now() +
-                  std::chrono::milliseconds(static_cast<int>(seconds * 1000)));
-  return c;
-}
+using dcm::testing::Context;
 
 TEST(LooServedE2ETest, PredictOnTheUploadedSceneScoresAsTheExperiment) {
   const trainer::LooSource source = trainer::testing::RealLooSource();

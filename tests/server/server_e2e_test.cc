@@ -37,6 +37,7 @@
 #include "store/store.h"
 #include "tests/server/server_fixture.h"
 #include "tests/testing/command.h"
+#include "tests/testing/temp_dir.h"
 #include "trainer/publish.h"
 
 namespace dcm::server {
@@ -51,22 +52,7 @@ using grpc::health::v1::HealthCheckResponse;
 
 std::string ServerBinary() { return dcm::testing::BinaryPath("dcm-server"); }
 
-class TempDir {
- public:
-  TempDir() {
-    std::string tmpl =
-        (fs::temp_directory_path() / "dcm_server_e2e_XXXXXX").string();
-    path_ = ::mkdtemp(tmpl.data());
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using TempDir = dcm::testing::TempDir;
 
 // obs_len points per agent, inside the 64x80 / 64x64 scenes.
 std::vector<std::vector<Point2>> Tracks(int agents, int obs_len) {
@@ -99,20 +85,7 @@ PredictRequest Request(const std::string& scene,
   return r;
 }
 
-std::unique_ptr<grpc::ClientContext> Context(double seconds = 20) {
-  auto c = std::make_unique<grpc::ClientContext>();
-  c->set_deadline(std::chrono::system_clock::now() +
-                  std::chrono::milliseconds(static_cast<int>(seconds * 1000)));
-  return c;
-}
-
-std::string PngBytes(int height, int width) {
-  cv::Mat image(height, width, CV_8UC3);
-  cv::randu(image, cv::Scalar::all(0), cv::Scalar::all(255));
-  std::vector<uchar> png;
-  cv::imencode(".png", image, png);
-  return std::string(png.begin(), png.end());
-}
+using dcm::testing::Context;
 
 // Publishes a copy of map `index` of the tiny model in `model_dir` as scene
 // `name` (64x64, like beta) for weights `weights_version`.
@@ -546,7 +519,7 @@ TEST_F(ServerE2ETest, ReloadsUnderConcurrentLoadLoseNoRequest) {
 
 TEST_F(ServerE2ETest, UploadedSceneIsPredictableAtOnce) {
   Start();
-  const std::string png = PngBytes(64, 96);
+  const std::string png = dcm::testing::RandomPngBytes(64, 96);
   auto context = Context(60);
   dcm::v1::UploadSceneResponse response;
   auto writer = admin_->UploadScene(context.get(), &response);
@@ -707,7 +680,7 @@ TEST_F(ServerE2ETest, MalformedAndOversizedUploadsAreRefusedNamingTheField) {
   ServerOptions o = Options();
   o.max_upload_bytes = 50000;
   Start(o);
-  const std::string png = PngBytes(64, 64);
+  const std::string png = dcm::testing::RandomPngBytes(64, 64);
   ASSERT_LT(png.size(), 50000u);
   const int64_t n = static_cast<int64_t>(png.size());
   struct Case {

@@ -4,8 +4,15 @@
 #ifndef DCM_TESTS_SERVER_SERVER_FIXTURE_H_
 #define DCM_TESTS_SERVER_SERVER_FIXTURE_H_
 
+#include <opencv2/core/hal/interface.h>  // CV_8UC3, without OpenCV's core
+
 #include <cstdint>
+#include <memory>
 #include <string>
+
+namespace grpc {
+class ClientContext;
+}  // namespace grpc
 
 namespace dcm::testing {
 
@@ -20,6 +27,13 @@ void WriteZeroMap(const std::string& file, int64_t features, int64_t height,
 
 // Sets LibTorch to one thread.
 void UseOneTorchThread();
+
+// The PNG encoding of a height x width image of uniform random pixels of
+// OpenCV type `type`.
+std::string RandomPngBytes(int height, int width, int type = CV_8UC3);
+
+// A client context whose deadline is `seconds` from now.
+std::unique_ptr<grpc::ClientContext> Context(double seconds = 20);
 
 }  // namespace dcm::testing
 

@@ -98,14 +98,6 @@ TEST(SecureDefaultsTest, BinaryRefusesWithOneLineAndDocumentsTheFlags) {
   EXPECT_TRUE(absl::StrContains(help.out, "--max-concurrent-uploads ")) << help.out;
 }
 
-std::string PngBytes(int height, int width, int type = CV_8UC3) {
-  cv::Mat image(height, width, type);
-  cv::randu(image, cv::Scalar::all(0), cv::Scalar::all(255));
-  std::vector<uchar> png;
-  cv::imencode(".png", image, png);
-  return std::string(png.begin(), png.end());
-}
-
 // `png` with its IHDR rewritten to claim `width` x `height` pixels.
 std::string Claiming(std::string png, uint32_t width, uint32_t height) {
   for (int i = 0; i < 4; ++i) {
@@ -274,7 +266,7 @@ TempDir* UploadLimitsTest::model_ = nullptr;
 
 TEST_F(UploadLimitsTest, ImageHeaderIsCheckedBeforeAnyPixelIsDecoded) {
   Start();
-  const std::string png = PngBytes(32, 32);
+  const std::string png = dcm::testing::RandomPngBytes(32, 32);
   const std::string side_rule = absl::StrCat(
       "px: each side must be in [", serving::kMinUploadSide, ", ",
       serving::kMaxUploadSide, "]");
@@ -292,7 +284,7 @@ TEST_F(UploadLimitsTest, ImageHeaderIsCheckedBeforeAnyPixelIsDecoded) {
        absl::StrCat("image: 60000 x 50000 ", side_rule)},
       {"one side over", UploadChunks("wide", Claiming(png, serving::kMaxUploadSide + 1, 32)),
        absl::StrCat("image: ", serving::kMaxUploadSide + 1, " x 32 ", side_rule)},
-      {"too small", UploadChunks("small", PngBytes(16, 40)),
+      {"too small", UploadChunks("small", dcm::testing::RandomPngBytes(16, 40)),
        absl::StrCat("image: 40 x 16 ", side_rule)},
       {"not PNG or JPEG", UploadChunks("bmp", std::string(bmp.begin(), bmp.end())),
        "image: neither a PNG nor a JPEG"},
@@ -300,10 +292,10 @@ TEST_F(UploadLimitsTest, ImageHeaderIsCheckedBeforeAnyPixelIsDecoded) {
        "image: PNG truncated in its header"},
       {"header disagrees with the pixels", UploadChunks("liar", Claiming(png, 64, 64)),
        "image: cannot decode"},
-      {"RGB labels", UploadChunks("rgblabels", png, PngBytes(32, 32)),
+      {"RGB labels", UploadChunks("rgblabels", png, dcm::testing::RandomPngBytes(32, 32)),
        "labels: expected a single-channel PNG"},
       {"labels of another size",
-       UploadChunks("sizedlabels", png, PngBytes(32, 48, CV_8UC1)),
+       UploadChunks("sizedlabels", png, dcm::testing::RandomPngBytes(32, 48, CV_8UC1)),
        "labels: image is 48 x 32, the scene 32 x 32"},
   };
   for (const Case& c : cases) {
@@ -318,7 +310,7 @@ TEST_F(UploadLimitsTest, ImageHeaderIsCheckedBeforeAnyPixelIsDecoded) {
     ExpectNothingOf(scene);
   // A good one of the same size goes through (and the gate was never hit
   // by the refused ones: they ended before any encode).
-  EXPECT_TRUE(Upload(UploadChunks("good", png, PngBytes(32, 32, CV_8UC1))).ok());
+  EXPECT_TRUE(Upload(UploadChunks("good", png, dcm::testing::RandomPngBytes(32, 32, CV_8UC1))).ok());
   EXPECT_TRUE(fs::exists(store_ + "/maps/good/1"));
 }
 
@@ -328,7 +320,7 @@ TEST_F(UploadLimitsTest, OversizedImageIsRefusedBeforeItsPayloadArrives) {
   // reads the image's header from its first 64 KiB and ends the call; the
   // client cannot send the rest.
   const std::string head =
-      Claiming(PngBytes(32, 32), 60000, 50000) + std::string(64 << 10, '\0');
+      Claiming(dcm::testing::RandomPngBytes(32, 32), 60000, 50000) + std::string(64 << 10, '\0');
   const int64_t announced = int64_t{60} << 20;
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
@@ -362,7 +354,7 @@ TEST_F(UploadLimitsTest, OversizedImageIsRefusedBeforeItsPayloadArrives) {
 TEST_F(UploadLimitsTest, UploadsBeyondTheLimitGetResourceExhaustedNamingIt) {
   Start(/*max_concurrent_uploads=*/1);
   gate_.set_mode(CommitGate::Mode::kHoldUntilReleased);
-  const std::string png = PngBytes(32, 32);
+  const std::string png = dcm::testing::RandomPngBytes(32, 32);
   grpc::Status first;
   std::thread holder([&] { first = Upload(UploadChunks("first", png)); });
   ASSERT_TRUE(gate_.WaitForArrivals(1));
@@ -385,7 +377,7 @@ TEST_F(UploadLimitsTest, UploadsBeyondTheLimitGetResourceExhaustedNamingIt) {
 TEST_F(UploadLimitsTest, TwoSlotsRunTwoUploadsAtOnceAndRefuseTheThird) {
   Start(/*max_concurrent_uploads=*/2);
   gate_.set_mode(CommitGate::Mode::kHoldUntilReleased);
-  const std::string png = PngBytes(32, 32);
+  const std::string png = dcm::testing::RandomPngBytes(32, 32);
   grpc::Status a, b;
   std::thread ta([&] { a = Upload(UploadChunks("ua", png)); });
   std::thread tb([&] { b = Upload(UploadChunks("ub", png)); });
@@ -417,7 +409,7 @@ grpc::Status UploadWhenFree(const std::function<grpc::Status()>& upload) {
 TEST_F(UploadLimitsTest, CancelledUploadPublishesNothing) {
   Start();
   gate_.set_mode(CommitGate::Mode::kWaitForCancel);
-  const std::string png = PngBytes(32, 32);
+  const std::string png = dcm::testing::RandomPngBytes(32, 32);
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
   grpc::Status cancelled;
@@ -440,7 +432,7 @@ TEST_F(UploadLimitsTest, CancelledUploadPublishesNothing) {
 TEST_F(UploadLimitsTest, UploadWhoseDeadlinePassesBeforeTheCommitPublishesNothing) {
   Start();
   gate_.set_mode(CommitGate::Mode::kWaitForDeadline);
-  const std::string png = PngBytes(32, 32);
+  const std::string png = dcm::testing::RandomPngBytes(32, 32);
   grpc::ClientContext context;
   // Long enough for the payload to arrive; the gate then outlasts it.
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
@@ -458,7 +450,7 @@ TEST_F(UploadLimitsTest, UploadWhoseDeadlinePassesBeforeTheCommitPublishesNothin
 TEST_F(UploadLimitsTest, CliUploadsWithItsOwnDefaultDeadline) {
   Start();
   const std::string image = tmp_.path() + "/scene.png";
-  ASSERT_TRUE(WriteFileAtomically(image, PngBytes(32, 32)).ok());
+  ASSERT_TRUE(WriteFileAtomically(image, dcm::testing::RandomPngBytes(32, 32)).ok());
   const std::string dcm = dcm::testing::BinaryPath("dcm") + " --address " +
                           server_->address() + " upload-scene --scale 10 --image " +
                           image;
