@@ -6,7 +6,7 @@
 # CPU (its 286 shared libraries): one process per case spent ~2 minutes of
 # the suite's CPU on starting torch. ONE_PROCESS is for executables whose
 # suites each take about as long as that start (15 suites of
-# predictor_model_test took 16 s as 15 processes, 6 s as one); PER_SUITE
+# predictor_model_test took 16 s as 15 processes, 4 s as one); PER_SUITE
 # for those with suites of tens of seconds that ctest -j2 should spread.
 # main() is tests/testing/gtest_main.cc (fails a filter that selects nothing,
 # reports a suite whose every test skipped as skipped).
@@ -90,14 +90,38 @@ endfunction()
 
 function(_dcm_torch_sources_only target torch_paths)
   get_target_property(all ${target} SOURCES)
+  get_target_property(unity ${target} UNITY_BUILD)
+  get_target_property(batch ${target} UNITY_BUILD_BATCH_SIZE)
+  if(NOT batch)
+    set(batch 8)
+  endif()
+  if(unity)
+    # A unity batch takes the precompiled header if any of its sources does,
+    # so the torch sources batch among themselves and the others in batches
+    # of their own (UNITY_GROUP), as without unity builds.
+    set_property(TARGET ${target} PROPERTY UNITY_BUILD_MODE GROUP)
+  endif()
   set(seen)
+  set(plain 0)
   foreach(s ${all})
     get_filename_component(p ${s} ABSOLUTE)
     if(p IN_LIST torch_paths)
       list(APPEND seen ${p})
-    else()
+      list(LENGTH seen n)
+      math(EXPR group "(${n} - 1) / ${batch}")
       set_source_files_properties(${s} TARGET_DIRECTORY ${target}
-                                  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+                                  PROPERTIES UNITY_GROUP torch${group})
+    else()
+      math(EXPR group "${plain} / ${batch}")
+      math(EXPR plain "${plain} + 1")
+      set_source_files_properties(${s} TARGET_DIRECTORY ${target}
+                                  PROPERTIES SKIP_PRECOMPILE_HEADERS ON UNITY_GROUP plain${group})
+      if(unity)
+        get_target_property(binary_dir ${target} BINARY_DIR)
+        set_source_files_properties(
+          ${binary_dir}/CMakeFiles/${target}.dir/Unity/unity_plain${group}_cxx.cxx
+          TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+      endif()
     endif()
   endforeach()
   foreach(p ${torch_paths})

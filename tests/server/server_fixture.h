@@ -1,6 +1,8 @@
-// Helpers of the dcm-server end-to-end tests that need LibTorch (a tiny
-// model saved in the trainer's best-dir layout), behind a header without
-// torch so the test bodies compile fast. Implemented in server_fixture.cc.
+// Helpers shared by the dcm-server end-to-end tests: those that need
+// LibTorch (a tiny model saved in the trainer's best-dir layout) behind a
+// header without torch so the test bodies compile fast, and the small gRPC
+// and image helpers every test file used to define for itself (a unity
+// build compiles them into one unit). Implemented in server_fixture.cc.
 #ifndef DCM_TESTS_SERVER_SERVER_FIXTURE_H_
 #define DCM_TESTS_SERVER_SERVER_FIXTURE_H_
 
