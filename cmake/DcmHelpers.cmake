@@ -20,6 +20,9 @@ function(dcm_add_test)
   add_executable(${T_NAME} ${T_SOURCES} ${tsan_sources})
   target_link_libraries(${T_NAME} PRIVATE ${T_DEPS} GTest::gtest dcm_gtest_main ${CMAKE_DL_LIBS})
   set_target_properties(${T_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  # The test code itself at -O1 (what it tests, the libraries, stays at -O2;
+  # GCC keeps floating-point semantics at either level).
+  target_compile_options(${T_NAME} PRIVATE $<$<CONFIG:RelWithDebInfo>:-O1>)
   # Paths for tests/testing/paths.h (environment variables override them).
   target_compile_definitions(${T_NAME} PRIVATE
     DCM_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
