@@ -99,10 +99,15 @@ function(_dcm_torch_sources_only target torch_paths)
     set(batch 8)
   endif()
   if(unity)
-    # A unity batch takes the precompiled header if any of its sources does,
-    # so the torch sources batch among themselves and the others in batches
-    # of their own (UNITY_GROUP), as without unity builds.
+    # CMake gives a unity batch the precompiled header whatever its sources
+    # say, so the torch sources batch among themselves and the others in
+    # groups of their own (UNITY_GROUP), whose generated sources are told to
+    # skip the header. Those names are CMake's (3.25: Unity/unity_<group>_cxx.cxx
+    # in the target's directory); were they to change, the plain batches
+    # would only compile slower, with the header.
     set_property(TARGET ${target} PROPERTY UNITY_BUILD_MODE GROUP)
+    get_target_property(binary_dir ${target} BINARY_DIR)
+    set(unity_dir ${binary_dir}/CMakeFiles/${target}.dir/Unity)
   endif()
   set(seen)
   set(plain 0)
@@ -120,9 +125,7 @@ function(_dcm_torch_sources_only target torch_paths)
       set_source_files_properties(${s} TARGET_DIRECTORY ${target}
                                   PROPERTIES SKIP_PRECOMPILE_HEADERS ON UNITY_GROUP plain${group})
       if(unity)
-        get_target_property(binary_dir ${target} BINARY_DIR)
-        set_source_files_properties(
-          ${binary_dir}/CMakeFiles/${target}.dir/Unity/unity_plain${group}_cxx.cxx
+        set_source_files_properties(${unity_dir}/unity_plain${group}_cxx.cxx
           TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
       endif()
     endif()
