@@ -189,8 +189,8 @@ absl::StatusOr<torch::Tensor> ValidationSums(
       const torch::Tensor fde = dist.select(1, config.pred_len - 1);
       ade_sum += dist.sum().item<double>() / samples;
       fde_sum += fde.sum().item<double>() / samples;
-      min_ade_sum += std::get<0>(ade.min(0)).sum().item<double>() *
-                     config.pred_len;
+      min_ade_sum +=
+          std::get<0>(ade.min(0)).sum().item<double>() * config.pred_len;
       min_fde_sum += std::get<0>(fde.min(0)).sum().item<double>();
       agents += batch.num_agents();
     }
@@ -283,7 +283,8 @@ class WeightAverage {
   WeightAverage(std::vector<torch::Tensor> params, double decay)
       : params_(std::move(params)), decay_(decay) {
     torch::NoGradGuard no_grad;
-    for (const torch::Tensor& p : params_) average_.push_back(p.detach().clone());
+    for (const torch::Tensor& p : params_)
+      average_.push_back(p.detach().clone());
   }
   // After an optimiser step.
   void Update() {
@@ -314,14 +315,14 @@ class WeightAverage {
     std::vector<torch::Tensor> state;
     torch::load(state, path);
     if (state.size() != average_.size() + 1) {
-      return absl::DataLossError(absl::StrCat(
-          path, ": ", state.size() - 1, " averaged tensors, the model has ",
-          average_.size()));
+      return absl::DataLossError(
+          absl::StrCat(path, ": ", state.size() - 1,
+                       " averaged tensors, the model has ", average_.size()));
     }
     for (size_t i = 0; i < average_.size(); ++i) {
       if (state[i].sizes() != average_[i].sizes()) {
-        return absl::DataLossError(
-            absl::StrCat(path, ": averaged tensor ", i, " has the wrong shape"));
+        return absl::DataLossError(absl::StrCat(path, ": averaged tensor ", i,
+                                                " has the wrong shape"));
       }
       average_[i] = state[i];
     }
@@ -390,9 +391,9 @@ absl::Status WriteLossCurves(const std::string& path, const std::string& title,
                                 {"L_traj", {}},
                                 {"L_score (G)", {}},
                                 {"D loss", {}}};
-  const bool best_of = std::any_of(
-      history.begin(), history.end(),
-      [](const EpochStats& e) { return e.val_min_ade > 0; });
+  const bool best_of =
+      std::any_of(history.begin(), history.end(),
+                  [](const EpochStats& e) { return e.val_min_ade > 0; });
   if (best_of) {
     series.push_back({"val best-of-K ADE (px)", {}});
     series.push_back({"val best-of-K FDE (px)", {}});
@@ -445,10 +446,9 @@ absl::StatusOr<TrainResult> TrainImpl(
   const ModelConfig& config = options.model;
   RETURN_IF_ERROR(predictor::ValidateModelConfig(config));
   // Selection by best-of-K validation (TrainOptions::select_best_of).
-  const int best_of_k =
-      options.select_best_of >= 0
-          ? options.select_best_of
-          : (config.best_k > 1 ? config.best_k : 0);
+  const int best_of_k = options.select_best_of >= 0
+                            ? options.select_best_of
+                            : (config.best_k > 1 ? config.best_k : 0);
   if (options.out_dir.empty())
     return absl::InvalidArgumentError("out_dir is required");
   if (options.epochs < 1 || options.batch_size < 1) {
@@ -463,8 +463,8 @@ absl::StatusOr<TrainResult> TrainImpl(
     RETURN_IF_ERROR(
         CheckWorldSize(dist.world_size, static_cast<int64_t>(scenes.size())));
     ASSIGN_OR_RETURN(comm, Communicator::Create(dist));
-    spdlog::info("[{}] rank {} of {} joined at {}", options.run_name,
-                 dist.rank, dist.world_size, dist.address);
+    spdlog::info("[{}] rank {} of {} joined at {}", options.run_name, dist.rank,
+                 dist.world_size, dist.address);
   }
   const int world_size = comm != nullptr ? comm->world_size() : 1;
   const int rank = comm != nullptr ? comm->rank() : 0;
@@ -596,9 +596,10 @@ absl::StatusOr<TrainResult> TrainImpl(
     if (options.patience > 0 && result.best_epoch > 0 &&
         epoch - 1 - result.best_epoch >= options.patience) {
       result.patience_stopped = true;
-      spdlog::info("[{}] no validation improvement for {} epochs after epoch "
-                   "{}: stopping",
-                   options.run_name, options.patience, result.best_epoch);
+      spdlog::info(
+          "[{}] no validation improvement for {} epochs after epoch "
+          "{}: stopping",
+          options.run_name, options.patience, result.best_epoch);
       break;
     }
     const auto epoch_start = Clock::now();
@@ -689,9 +690,10 @@ absl::StatusOr<TrainResult> TrainImpl(
       // whole model; and a check that the replicated networks did not drift.
       SyncMapsFromOwners(*model, *g_opt, *comm);
       if (!NetworksAgree(*model, *comm)) {
-        spdlog::warn("[{}] epoch {}: the ranks' networks differ; taking rank "
-                     "0's",
-                     options.run_name, epoch);
+        spdlog::warn(
+            "[{}] epoch {}: the ranks' networks differ; taking rank "
+            "0's",
+            options.run_name, epoch);
         BroadcastNetworks(*model, *comm);
       }
     }
@@ -748,8 +750,7 @@ absl::StatusOr<TrainResult> TrainImpl(
             ? absl::StrFormat(" walk %.4f", stats.off_walkable)
             : std::string(),
         stats.val_ade, stats.val_fde,
-        select_best_of ? absl::StrFormat("  best-of-%d %.2f/%.2f px",
-                                         best_of_k,
+        select_best_of ? absl::StrFormat("  best-of-%d %.2f/%.2f px", best_of_k,
                                          stats.val_min_ade, stats.val_min_fde)
                        : std::string(),
         improved ? "  *best*" : "");
@@ -763,14 +764,16 @@ absl::StatusOr<TrainResult> TrainImpl(
       RETURN_IF_ERROR(predictor::SaveToFile(
           state_dir + "/d_opt.pt",
           [&](std::ostream& out) { torch::save(d_opt, out); }));
-      if (average != nullptr) RETURN_IF_ERROR(average->Save(state_dir + "/ema.pt"));
-      const nlohmann::json state = {{"epoch", epoch},
-                                    {"best_epoch", result.best_epoch},
-                                    {"best_val_ade", result.best_val_ade},
-                                    {"best_val_fde", result.best_val_fde},
-                                    {"best_val_min_ade", result.best_val_min_ade},
-                                    {"best_val_min_fde", result.best_val_min_fde},
-                                    {"history", HistoryJson(result.history)}};
+      if (average != nullptr)
+        RETURN_IF_ERROR(average->Save(state_dir + "/ema.pt"));
+      const nlohmann::json state = {
+          {"epoch", epoch},
+          {"best_epoch", result.best_epoch},
+          {"best_val_ade", result.best_val_ade},
+          {"best_val_fde", result.best_val_fde},
+          {"best_val_min_ade", result.best_val_min_ade},
+          {"best_val_min_fde", result.best_val_min_fde},
+          {"history", HistoryJson(result.history)}};
       RETURN_IF_ERROR(
           WriteFileAtomically(state_dir + "/state.json", state.dump(1)));
     }
@@ -809,10 +812,10 @@ absl::StatusOr<TrainResult> TrainImpl(
       "best val ADE/FDE {:.2f}/{:.2f} px{} at epoch {}",
       options.run_name, result.history.size(), epoch_seconds, result.seconds,
       result.best_val_ade, result.best_val_fde,
-      best_of_k > 1 ? absl::StrFormat(" (best-of-%d %.2f/%.2f, selected on)",
-                                      best_of_k, result.best_val_min_ade,
-                                      result.best_val_min_fde)
-                    : std::string(),
+      best_of_k > 1
+          ? absl::StrFormat(" (best-of-%d %.2f/%.2f, selected on)", best_of_k,
+                            result.best_val_min_ade, result.best_val_min_fde)
+          : std::string(),
       result.best_epoch);
   return result;
 }
@@ -1030,8 +1033,8 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
     const torch::Tensor fake_logits = model.discriminator()->forward(
         predictor::FullFakeAbs(batch, fake_rel),
         predictor::FullFakeRel(batch, fake_rel), batch, maps);
-    d_loss = local(
-        predictor::DiscriminatorLoss(real_logits, fake_logits, config));
+    d_loss =
+        local(predictor::DiscriminatorLoss(real_logits, fake_logits, config));
     d_loss.backward();
   }
   torch::Tensor d_sum = scalar(d_loss);
@@ -1116,7 +1119,8 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
   const predictor::GeneratorLossTerms terms =
       predictor::TotalGeneratorLoss(config, aux_losses, score, traj);
   torch::Tensor total = terms.total;
-  if (off_walkable.defined()) total = total + config.w_off_walkable * off_walkable;
+  if (off_walkable.defined())
+    total = total + config.w_off_walkable * off_walkable;
   if (total.requires_grad()) total.backward();
   torch::Tensor score_sum = scalar(terms.score), traj_sum = scalar(terms.traj);
   torch::Tensor walk_sum = scalar(off_walkable);
@@ -1165,12 +1169,11 @@ StepLosses TrainStep(DeepContextModel& model, const TrajectoryBatch& batch,
   losses.labels = value(terms.labels);
   losses.sparsity = value(terms.sparsity);
   losses.off_walkable = walk_sum.item<double>();
-  losses.g_total = config.w_image * losses.image +
-                   config.w_labels * losses.labels +
-                   config.w_sparsity * losses.sparsity +
-                   config.w_score * losses.g_score +
-                   config.w_traj * losses.g_traj +
-                   config.w_off_walkable * losses.off_walkable;
+  losses.g_total =
+      config.w_image * losses.image + config.w_labels * losses.labels +
+      config.w_sparsity * losses.sparsity + config.w_score * losses.g_score +
+      config.w_traj * losses.g_traj +
+      config.w_off_walkable * losses.off_walkable;
   return losses;
 }
 
