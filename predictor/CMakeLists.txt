@@ -11,6 +11,7 @@ add_library(dcm_predictor
   linear_predictor.cc
   metrics.cc
   sample_metrics.cc
+  sample_selection.cc
   model_config.cc
 )
 add_library(dcm::predictor ALIAS dcm_predictor)
@@ -39,7 +40,7 @@ dcm_torch_sources(dcm_model
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME predictor_test
     SOURCES torch_archive_test.cc constant_velocity_test.cc kalman_test.cc linear_predictor_test.cc metrics_test.cc
-            sample_metrics_test.cc
+            sample_metrics_test.cc sample_selection_test.cc
     DEPS dcm::predictor PkgConfig::LIBZIP)
   # All LibTorch tests in one executable, run as one process (each torch
   # process costs ~0.7 s to start).

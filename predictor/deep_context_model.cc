@@ -368,4 +368,25 @@ absl::StatusOr<torch::Tensor> DeepContextModel::Predict(
   return result;
 }
 
+absl::StatusOr<torch::Tensor> DeepContextModel::DecodeLabels(int64_t index) {
+  if (!config_.use_maps) {
+    return absl::FailedPreconditionError("DecodeLabels: the model has no maps");
+  }
+  if (index < 0 || index >= maps_->num_scenes()) {
+    return absl::InvalidArgumentError(absl::StrCat("DecodeLabels: scene index ",
+                                                   index, " not in [0, ",
+                                                   maps_->num_scenes(), ")"));
+  }
+  torch::Tensor scores;
+  absl::Status s =
+      Guard(absl::StatusCode::kInternal, "DecodeLabels", [&]() -> absl::Status {
+        c10::InferenceMode guard;
+        scores =
+            DecodeLabelScores(*auxiliary_->decoder_s(), maps_->map(index));
+        return absl::OkStatus();
+      });
+  if (!s.ok()) return s;
+  return scores;
+}
+
 }  // namespace dcm::predictor

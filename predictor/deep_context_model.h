@@ -108,6 +108,13 @@ class DeepContextModel {
       c10::optional<at::Generator> generator = c10::nullopt,
       torch::Tensor noise = {});
 
+  // MapDecoder_S's label scores over scene `index`'s whole map (zero-padded
+  // by kMapDecoderSHalo), under c10::InferenceMode: [2, H, W] float,
+  // channel 0 walkable, 1 obstacle (L_labels trains them towards +1 where a
+  // label says yes, -1 where it says no). FAILED_PRECONDITION for a model
+  // without maps, INVALID_ARGUMENT for a bad index. Never throws.
+  absl::StatusOr<torch::Tensor> DecodeLabels(int64_t index);
+
  private:
   DeepContextModel(const ModelConfig& config, std::vector<MapSize> scenes);
 

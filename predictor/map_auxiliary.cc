@@ -125,6 +125,27 @@ torch::Tensor MapDecoderSImpl::forward(const torch::Tensor& map) {
   return net_->forward(map);
 }
 
+torch::Tensor DecodeLabelScores(MapDecoderSImpl& decoder,
+                                const torch::Tensor& map) {
+  TORCH_CHECK(map.dim() == 3, "DecodeLabelScores: map must be [F, H, W]");
+  const int64_t halo = kMapDecoderSHalo;
+  const torch::Tensor padded =
+      torch::constant_pad_nd(map.unsqueeze(0), {halo, halo, halo, halo}, 0);
+  return decoder.forward(padded)[0].contiguous();
+}
+
+GroundImage DecodeWalkableGround(MapDecoderSImpl& decoder,
+                                 const torch::Tensor& map) {
+  const torch::Tensor off =
+      DecodeLabelScores(decoder, map)[0].lt(0).to(torch::kUInt8).contiguous();
+  GroundImage ground;
+  ground.height = static_cast<int>(off.size(0));
+  ground.width = static_cast<int>(off.size(1));
+  ground.off.assign(off.data_ptr<uint8_t>(),
+                    off.data_ptr<uint8_t>() + off.numel());
+  return ground;
+}
+
 // ---------------------------------------------------------------------------
 torch::Tensor SparsityLoss(const torch::Tensor& patches, double epsilon) {
   TORCH_CHECK(patches.dim() == 4, "SparsityLoss: patches must be [N, F, h, w]");

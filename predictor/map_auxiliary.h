@@ -13,6 +13,7 @@
 
 #include "predictor/context_maps.h"
 #include "predictor/model_config.h"
+#include "predictor/sample_selection.h"
 
 namespace dcm::predictor {
 
@@ -68,6 +69,18 @@ class MapDecoderSImpl : public torch::nn::Module {
   torch::nn::Sequential net_{nullptr};
 };
 TORCH_MODULE(MapDecoderS);
+
+// MapDecoder_S's label scores over a whole [F, H, W] map, zero-padded by
+// kMapDecoderSHalo: [2, H, W] (channel 0 walkable, 1 obstacle; L_labels
+// trains them towards +1 where a label says yes, -1 where it says no).
+// Throws c10::Error on a bad shape.
+torch::Tensor DecodeLabelScores(MapDecoderSImpl& decoder,
+                                const torch::Tensor& map);
+
+// Where DecodeLabelScores's walkable score of `map` is negative: the ground
+// predictor::SelectOnGround keeps samples off. Throws as DecodeLabelScores.
+GroundImage DecodeWalkableGround(MapDecoderSImpl& decoder,
+                                 const torch::Tensor& map);
 
 // L_sparsity on patches [N, F, h, w]: the map convolved (per channel) with
 // the paper's kernels, D_x = eps (M[r, c-1] - M[r, c]) and

@@ -169,6 +169,20 @@ absl::Status RunEval(const EvalOptions& options) {
   }
   // The leave-one-scene-out test scenes are unseen: a checkpoint predicts
   // them as uploads (trainer/uploaded_map.h).
+  if (options.select_on != "none" && options.select_on != "map" &&
+      options.select_on != "labels") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("select_on must be none, map or labels, got '",
+                     options.select_on, "'"));
+  }
+  SampleSelection selection;
+  selection.ground = options.select_on == "map" ? SampleSelection::Ground::kMap
+                     : options.select_on == "labels"
+                         ? SampleSelection::Ground::kLabels
+                         : SampleSelection::Ground::kNone;
+  selection.candidates = options.select_candidates;
+  selection.data_root = options.scenes.data_root;
+  selection.labels.coverage = options.select_label_coverage;
   const std::vector<SceneData> no_uploads;
   const bool uploads = loo && split_kind == Split::kTest;
   for (const std::string& dir : options.checkpoints) {
@@ -178,14 +192,18 @@ absl::Status RunEval(const EvalOptions& options) {
                            ? path.parent_path().filename().string()
                            : path.filename().string();
     if (options.zero_maps) name += "-zero-maps";
-    ASSIGN_OR_RETURN(const std::vector<AddedScene> added,
-                     EncodeScenesAsUploads(
-                         dir, name, uploads ? scenes : no_uploads,
-                         LooSourceOf(options.scenes).image_root));
-    ASSIGN_OR_RETURN(auto model,
-                     LoadLearnedPredictor(dir, name, /*threads=*/1,
-                                          options.seed, options.zero_maps,
-                                          added));
+    if (selection.ground != SampleSelection::Ground::kNone)
+      name += "-on-" + options.select_on;
+    if (selection.ground == SampleSelection::Ground::kLabels &&
+        selection.labels.coverage != 0.5)
+      name += absl::StrCat("-coverage-", selection.labels.coverage);
+    ASSIGN_OR_RETURN(
+        const std::vector<AddedScene> added,
+        EncodeScenesAsUploads(dir, name, uploads ? scenes : no_uploads,
+                              LooSourceOf(options.scenes).image_root));
+    ASSIGN_OR_RETURN(
+        auto model, LoadLearnedPredictor(dir, name, /*threads=*/1, options.seed,
+                                         options.zero_maps, added, selection));
     models.push_back(std::move(model));
   }
   eval.split = split_kind;

@@ -88,6 +88,16 @@ struct EvalOptions {
   std::vector<std::string> checkpoints;
   // Evaluate the checkpoints with their maps set to zero (an ablation).
   bool zero_maps = false;
+  // Keep each checkpoint's samples on walkable ground (SampleSelection):
+  // "none", "map" (the model's decoded map) or "labels" (the scenes'
+  // partial label layers, the default LabelOptions training uses), choosing
+  // the K samples of each agent from `select_candidates` draws.
+  std::string select_on = "none";
+  int select_candidates = 100;
+  // The label coverage of select_on "labels" (maps::LabelOptions::coverage;
+  // training's is 0.5). 1 selects on the full masks the evaluation scores
+  // against: an oracle, for measuring what selection could do at best.
+  double select_label_coverage = 0.5;
   // Seed of the checkpoints' noise draws; `train` evaluates with its own
   // --seed, so the same seed reproduces a run's results.json exactly.
   uint64_t seed = 1;

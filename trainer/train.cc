@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <numeric>
 #include <opencv2/core.hpp>
 
@@ -24,6 +25,7 @@
 #include "maps/render.h"
 #include "predictor/deep_context_model.h"
 #include "predictor/losses.h"
+#include "predictor/sample_selection.h"
 #include "predictor/torch_archive.h"
 #include "predictor/torch_call.h"
 #include "trainer/distributed.h"
@@ -824,10 +826,12 @@ absl::StatusOr<TrainResult> TrainImpl(
 class LearnedPredictor final : public WindowPredictor {
  public:
   LearnedPredictor(std::string name, std::unique_ptr<DeepContextModel> model,
-                   std::vector<SavedScene> scenes, uint64_t seed)
+                   std::vector<SavedScene> scenes, uint64_t seed,
+                   SampleSelection selection)
       : name_(std::move(name)),
         model_(std::move(model)),
         scenes_(std::move(scenes)),
+        selection_(std::move(selection)),
         generator_(at::detail::createCPUGenerator(seed)) {
     for (const SavedScene& s : scenes_) scales_.push_back(s.scale);
   }
@@ -850,42 +854,104 @@ class LearnedPredictor final : public WindowPredictor {
       return absl::InvalidArgumentError(absl::StrCat(
           "model predicts ", config.pred_len, " steps, asked for ", pred_len));
     }
-    return TorchCall(
-        "predict",
-        [&]()
-            -> absl::StatusOr<std::vector<std::vector<predictor::Trajectory>>> {
-          Window window;
-          for (const auto& obs : observed) {
-            AgentWindow a;
-            a.pixel = obs;
-            a.pixel.resize(config.obs_len + config.pred_len, obs.back());
-            window.agents.push_back(std::move(a));
-          }
-          const TrajectoryBatch batch =
-              BuildBatch({{&window, index}}, scales_, config.obs_len,
-                         config.pred_len, /*observed_only=*/true);
-          ASSIGN_OR_RETURN(const torch::Tensor pred,
-                           model_->Predict(batch, num_samples, generator_));
-          const auto acc = pred.accessor<float, 4>();  // [K, P, B, 2]
-          std::vector<std::vector<predictor::Trajectory>> samples(num_samples);
-          for (int k = 0; k < num_samples; ++k) {
-            for (int64_t b = 0; b < batch.num_agents(); ++b) {
-              predictor::Trajectory t(pred_len);
-              for (int p = 0; p < pred_len; ++p)
-                t[p] = {acc[k][p][b][0], acc[k][p][b][1]};
-              samples[k].push_back(std::move(t));
-            }
-          }
-          return samples;
-        });
+    const bool select = selection_.ground != SampleSelection::Ground::kNone &&
+                        selection_.candidates > num_samples;
+    const int draws = select ? selection_.candidates : num_samples;
+    ASSIGN_OR_RETURN(Samples samples, Draw(index, observed, draws));
+    if (!select) return samples;
+    ASSIGN_OR_RETURN(const predictor::GroundImage* ground,
+                     GroundOf(scene, index));
+    Samples kept(num_samples);
+    std::vector<predictor::Trajectory> candidates(draws);
+    for (size_t b = 0; b < observed.size(); ++b) {
+      for (int m = 0; m < draws; ++m) candidates[m] = std::move(samples[m][b]);
+      ASSIGN_OR_RETURN(
+          const std::vector<int> order,
+          predictor::SelectOnGround(*ground, candidates, num_samples,
+                                    config.mode_first_sample));
+      for (int k = 0; k < num_samples; ++k)
+        kept[k].push_back(std::move(candidates[order[k]]));
+    }
+    return kept;
   }
 
  private:
+  using Samples = std::vector<std::vector<predictor::Trajectory>>;
+
+  // Draws `draws` samples of every agent of one window of scene `index`.
+  absl::StatusOr<Samples> Draw(int64_t index,
+                               const std::vector<std::vector<Point2>>& observed,
+                               int draws) {
+    const ModelConfig& config = model_->config();
+    return TorchCall("predict", [&]() -> absl::StatusOr<Samples> {
+      Window window;
+      for (const auto& obs : observed) {
+        AgentWindow a;
+        a.pixel = obs;
+        a.pixel.resize(config.obs_len + config.pred_len, obs.back());
+        window.agents.push_back(std::move(a));
+      }
+      const TrajectoryBatch batch =
+          BuildBatch({{&window, index}}, scales_, config.obs_len,
+                     config.pred_len, /*observed_only=*/true);
+      ASSIGN_OR_RETURN(const torch::Tensor pred,
+                       model_->Predict(batch, draws, generator_));
+      const auto acc = pred.accessor<float, 4>();  // [K, P, B, 2]
+      Samples samples(draws);
+      for (int k = 0; k < draws; ++k) {
+        for (int64_t b = 0; b < batch.num_agents(); ++b) {
+          predictor::Trajectory t(config.pred_len);
+          for (int p = 0; p < config.pred_len; ++p)
+            t[p] = {acc[k][p][b][0], acc[k][p][b][1]};
+          samples[k].push_back(std::move(t));
+        }
+      }
+      return samples;
+    });
+  }
+
+  // Returns the scene's ground image for SelectOnGround (non-zero = not
+  // walkable), built on first use.
+  absl::StatusOr<const predictor::GroundImage*> GroundOf(const SceneData& scene,
+                                                         int64_t index) {
+    auto it = grounds_.find(index);
+    if (it != grounds_.end()) return &it->second;
+    predictor::GroundImage ground;
+    if (selection_.ground == SampleSelection::Ground::kMap) {
+      RETURN_IF_ERROR(TorchCall("decoding the map", [&]() -> absl::Status {
+        c10::InferenceMode guard;
+        ground = predictor::DecodeWalkableGround(
+            *model_->auxiliary()->decoder_s(), model_->maps()->map(index));
+        return absl::OkStatus();
+      }));
+    } else {
+      ASSIGN_OR_RETURN(const maps::LabelSpec spec,
+                       maps::ParseLabelSpec(scene.spec.labels));
+      ASSIGN_OR_RETURN(
+          const maps::LabelLayers layers,
+          maps::BuildLabels(spec, selection_.data_root,
+                            cv::Size(scene.image_width, scene.image_height),
+                            selection_.labels));
+      ground.height = layers.walkable.rows;
+      ground.width = layers.walkable.cols;
+      ground.off.resize(static_cast<size_t>(ground.height) * ground.width);
+      for (int r = 0; r < ground.height; ++r) {
+        const int8_t* row = layers.walkable.ptr<int8_t>(r);
+        for (int c = 0; c < ground.width; ++c)
+          ground.off[static_cast<size_t>(r) * ground.width + c] =
+              row[c] < 0 ? 1 : 0;
+      }
+    }
+    return &grounds_.emplace(index, std::move(ground)).first->second;
+  }
+
   const std::string name_;
   std::unique_ptr<DeepContextModel> model_;
   const std::vector<SavedScene> scenes_;
+  const SampleSelection selection_;
   std::vector<double> scales_;
   at::Generator generator_;
+  std::map<int64_t, predictor::GroundImage> grounds_;
 };
 
 // Returns an 8-bit BGR picture of decoded label scores [2, H, W]: walkable
@@ -949,11 +1015,8 @@ absl::Status RenderLearnedMapsImpl(const std::string& model_dir,
                                  static_cast<int>(map.size(2))));
     RETURN_IF_ERROR(
         maps::WritePng(absl::StrCat(out_dir, "/", name, "_map_pca.png"), pca));
-    const int64_t halo = predictor::kMapDecoderSHalo;
-    const torch::Tensor padded =
-        torch::constant_pad_nd(map.unsqueeze(0), {halo, halo, halo, halo}, 0);
-    const torch::Tensor scores =
-        model->auxiliary()->decoder_s()->forward(padded)[0].contiguous();
+    ASSIGN_OR_RETURN(const torch::Tensor scores,
+                     model->DecodeLabels(static_cast<int64_t>(i)));
     RETURN_IF_ERROR(
         maps::WritePng(absl::StrCat(out_dir, "/", name, "_map_labels.png"),
                        LabelScoresImage(scores)));
@@ -1190,7 +1253,8 @@ absl::StatusOr<TrainResult> Train(const std::vector<SceneTrainingData>& scenes,
 
 absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
     const std::string& model_dir, const std::string& name, int threads,
-    uint64_t seed, bool zero_maps, const std::vector<AddedScene>& added) {
+    uint64_t seed, bool zero_maps, const std::vector<AddedScene>& added,
+    const SampleSelection& selection) {
   return TorchCall(
       "loading model",
       [&]() -> absl::StatusOr<std::unique_ptr<WindowPredictor>> {
@@ -1219,9 +1283,16 @@ absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
           for (int64_t i = 0; i < model->maps()->num_scenes(); ++i)
             model->maps()->map(i).zero_();
         }
+        if (selection.ground == SampleSelection::Ground::kMap &&
+            !model->config().use_maps) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(model_dir,
+                           ": selecting samples on the map needs a model with "
+                           "maps"));
+        }
         return std::unique_ptr<WindowPredictor>(
-            std::make_unique<LearnedPredictor>(name, std::move(model),
-                                               std::move(scenes), seed));
+            std::make_unique<LearnedPredictor>(
+                name, std::move(model), std::move(scenes), seed, selection));
       });
 }
 

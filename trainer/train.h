@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "maps/labels.h"
 #include "predictor/model_config.h"
 #include "trainer/distributed.h"
 #include "trainer/evaluate.h"
@@ -143,16 +144,44 @@ struct AddedScene {
   std::string map_file;
 };
 
+// Where a LearnedPredictor's samples should stay: of `candidates` samples
+// drawn per agent it returns the K asked for that leave walkable ground
+// least often (predictor::SelectOnGround; sample 0 stays the mode when the
+// model has one). Scene-compliant rejection sampling at prediction time;
+// the model is unchanged.
+struct SampleSelection {
+  enum class Ground {
+    kNone,
+    // Not walkable where MapDecoder_S's walkable score on the model's own
+    // learned map is negative (needs a model with maps).
+    kMap,
+    // Not walkable where the scene's label layers (maps::BuildLabels of
+    // its description with `labels`, masks read from `data_root`) say so:
+    // the partial labels training sees, no more.
+    kLabels,
+  };
+  Ground ground = Ground::kNone;
+  // Samples drawn per agent; selection applies when this exceeds the K
+  // asked for.
+  int candidates = 0;
+  std::string data_root;
+  maps::LabelOptions labels;
+};
+
 // Loads the model saved in `model_dir` (a TrainResult::best_dir) as a
 // WindowPredictor for the evaluation harness. It predicts scenes by name:
 // those it was trained on and the `added` ones; any other is an error.
 // `zero_maps` replaces every scene's map (the added ones' too) by zeros
 // after loading (an ablation: what the predictor loses without the maps'
 // content); a model without maps ignores it and `added`'s map files.
+// `selection` picks the returned samples from more candidates
+// (SampleSelection); Ground::kMap on a model without maps is
+// INVALID_ARGUMENT.
 absl::StatusOr<std::unique_ptr<WindowPredictor>> LoadLearnedPredictor(
     const std::string& model_dir, const std::string& name, int threads,
     uint64_t seed, bool zero_maps = false,
-    const std::vector<AddedScene>& added = {});
+    const std::vector<AddedScene>& added = {},
+    const SampleSelection& selection = {});
 
 // Writes per scene of the model in `model_dir`: <scene>_map_pca.png (first
 // three principal components of the map as RGB), <scene>_map_labels.png

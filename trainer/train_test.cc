@@ -8,9 +8,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <opencv2/core.hpp>
 
 #include "common/status.h"
+#include "maps/labels.h"
 #include "predictor/model_config.h"
+#include "predictor/sample_selection.h"
 #include "store/store.h"
 #include "synth/synth.h"
 #include "trainer/dataset.h"
@@ -70,14 +74,40 @@ class TrainTest : public ::testing::Test {
   // `samples` samples for every agent of FirstTestWindow().
   static absl::StatusOr<std::vector<std::vector<predictor::Trajectory>>>
   PredictFirstTestWindow(const std::string& model_dir, uint64_t seed,
-                         int samples) {
+                         int samples, const SampleSelection& selection = {}) {
     ASSIGN_OR_RETURN(auto model,
-                     LoadLearnedPredictor(model_dir, "model", 1, seed));
+                     LoadLearnedPredictor(model_dir, "model", 1, seed,
+                                          /*zero_maps=*/false, {}, selection));
     std::vector<std::vector<Point2>> observed;
     for (const AgentWindow& agent : FirstTestWindow().agents) {
       observed.emplace_back(agent.pixel.begin(), agent.pixel.begin() + 10);
     }
     return model->Predict(*scene_, observed, 8, samples);
+  }
+
+  // SmallRun with the config of variety twin `row` (small networks, best_k
+  // 4).
+  static TrainOptions SmallTwinRun(const std::string& name,
+                                   const std::string& row, int epochs) {
+    TrainOptions options = SmallRun(name, epochs);
+    auto config = predictor::ModelConfigForRow(row);
+    EXPECT_TRUE(config.ok());
+    const predictor::ModelConfig small = options.model;
+    options.model = *config;
+    options.model.resnet_base_width = small.resnet_base_width;
+    options.model.aux_patches_per_scene = small.aux_patches_per_scene;
+    options.model.best_k = 4;
+    return options;
+  }
+
+  // Trains (once) the variety twin `row` for 3 epochs.
+  static const absl::StatusOr<TrainResult>& VarietyRun(const std::string& row) {
+    static auto* runs = new std::map<std::string, absl::StatusOr<TrainResult>>;
+    auto it = runs->find(row);
+    if (it != runs->end()) return it->second;
+    return runs
+        ->emplace(row, Train(*training_, SmallTwinRun("variety_" + row, row, 3)))
+        .first->second;
   }
 
   static std::string* dir_;
@@ -239,12 +269,7 @@ TEST_F(TrainTest, SavedModelPredictsLikeItsValidationAndPublishes) {
 // saved model's sample 0 is the mode (the same whatever the seed) and its
 // other samples differ from it for every agent.
 TEST_F(TrainTest, VarietyTwinSelectsOnBestOfKAndSamplesSpreadAroundTheMode) {
-  TrainOptions options = SmallRun("variety", 3);
-  auto config = predictor::ModelConfigForRow("sgan-p-20v");
-  ASSERT_TRUE(config.ok());
-  options.model = *config;
-  options.model.best_k = 4;
-  auto result = Train(*training_, options);
+  const absl::StatusOr<TrainResult>& result = VarietyRun("sgan-p-20v");
   ASSERT_TRUE(result.ok()) << result.status();
   ASSERT_EQ(result->history.size(), 3u);
   double best = 0;
@@ -280,6 +305,107 @@ TEST_F(TrainTest, VarietyTwinSelectsOnBestOfKAndSamplesSpreadAroundTheMode) {
   }
 }
 
+// Selecting on the label layers returns, per agent, the mode and then the
+// candidates SelectOnGround ranks first on those layers, and so fewer
+// points off them than the first draws; on the decoded map, the mode and
+// then other candidates than the first draws.
+TEST_F(TrainTest, SelectionKeepsTheModeAndTheCandidatesOnWalkableGround) {
+  const int k = 4, m = 24;
+  using Samples = std::vector<std::vector<predictor::Trajectory>>;
+  // Every test window's samples from one loaded model, so that a model
+  // drawing m candidates per window draws the same ones with or without
+  // selection.
+  const auto predict = [&](const std::string& row, int samples,
+                           SampleSelection::Ground ground)
+      -> absl::StatusOr<std::vector<Samples>> {
+    SampleSelection selection;
+    selection.ground = ground;
+    selection.candidates = m;
+    selection.data_root = *dir_ + "/data";
+    ASSIGN_OR_RETURN(auto model,
+                     LoadLearnedPredictor(VarietyRun(row)->best_dir, row, 1, 3,
+                                          /*zero_maps=*/false, {}, selection));
+    std::vector<Samples> out;
+    for (const Window& w : training_->front().windows[2]) {
+      std::vector<std::vector<Point2>> observed;
+      for (const AgentWindow& agent : w.agents)
+        observed.emplace_back(agent.pixel.begin(), agent.pixel.begin() + 10);
+      ASSIGN_OR_RETURN(Samples p,
+                       model->Predict(*scene_, observed, 8, samples));
+      out.push_back(std::move(p));
+    }
+    return out;
+  };
+  ASSERT_TRUE(VarietyRun("sgan-p-20v").ok());
+  auto candidates = predict("sgan-p-20v", m, SampleSelection::Ground::kNone);
+  auto kept = predict("sgan-p-20v", k, SampleSelection::Ground::kLabels);
+  ASSERT_TRUE(candidates.ok()) << candidates.status();
+  ASSERT_TRUE(kept.ok()) << kept.status();
+
+  auto spec = maps::ParseLabelSpec(scene_->spec.labels);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  auto layers =
+      maps::BuildLabels(*spec, *dir_ + "/data",
+                        cv::Size(scene_->image_width, scene_->image_height));
+  ASSERT_TRUE(layers.ok()) << layers.status();
+  predictor::GroundImage ground{
+      layers->walkable.cols, layers->walkable.rows, {}};
+  for (int r = 0; r < ground.height; ++r)
+    for (int c = 0; c < ground.width; ++c)
+      ground.off.push_back(layers->walkable.at<int8_t>(r, c) < 0 ? 1 : 0);
+
+  int off_first = 0, off_kept = 0;
+  for (size_t w = 0; w < candidates->size(); ++w) {
+    const Samples& all = (*candidates)[w];
+    ASSERT_EQ((*kept)[w].size(), static_cast<size_t>(k));
+    for (size_t i = 0; i < all[0].size(); ++i) {
+      std::vector<predictor::Trajectory> agent;
+      for (const auto& sample : all) agent.push_back(sample[i]);
+      auto order = predictor::SelectOnGround(ground, agent, k, true);
+      ASSERT_TRUE(order.ok()) << order.status();
+      for (int j = 0; j < k; ++j) {
+        EXPECT_EQ((*kept)[w][j][i], agent[(*order)[j]])
+            << "window " << w << " agent " << i << " sample " << j;
+        off_kept += *predictor::CountOffGround(ground, (*kept)[w][j][i]);
+        off_first += *predictor::CountOffGround(ground, agent[j]);
+      }
+    }
+  }
+  std::printf(
+      "%zu windows, points off labelled walkable ground: first %d draws %d, "
+      "selected of %d %d\n",
+      candidates->size(), k, off_first, m, off_kept);
+  EXPECT_LT(off_kept, off_first);
+
+  // A model without maps has no map to select on.
+  EXPECT_EQ(
+      predict("sgan-p-20v", k, SampleSelection::Ground::kMap).status().code(),
+      absl::StatusCode::kInvalidArgument);
+  // On the decoded map of a model with maps: the mode first, the rest
+  // drawn from the candidates, not all of them the first draws.
+  ASSERT_TRUE(VarietyRun("ours-20v").ok()) << VarietyRun("ours-20v").status();
+  auto ours_candidates = predict("ours-20v", m, SampleSelection::Ground::kNone);
+  auto ours_kept = predict("ours-20v", k, SampleSelection::Ground::kMap);
+  ASSERT_TRUE(ours_candidates.ok()) << ours_candidates.status();
+  ASSERT_TRUE(ours_kept.ok()) << ours_kept.status();
+  int later_draws = 0;
+  for (size_t w = 0; w < ours_candidates->size(); ++w) {
+    const Samples& all = (*ours_candidates)[w];
+    for (size_t i = 0; i < all[0].size(); ++i) {
+      EXPECT_EQ((*ours_kept)[w][0][i], all[0][i]) << "window " << w;
+      for (int j = 1; j < k; ++j) {
+        int found = -1;
+        for (int c = 1; c < m; ++c)
+          if ((*ours_kept)[w][j][i] == all[c][i]) found = c;
+        EXPECT_GE(found, 1) << "window " << w << " agent " << i;
+        if (found >= k) ++later_draws;
+      }
+    }
+  }
+  std::printf("decoded map: %d kept samples are later draws\n", later_draws);
+  EXPECT_GT(later_draws, 0);
+}
+
 // The off-walkable loss (ModelConfig::w_off_walkable) is computed on the
 // scene's label layers, logged per epoch, and weighted it lowers itself:
 // the same run with a negligible weight (logged, no pull) ends with more
@@ -287,14 +413,7 @@ TEST_F(TrainTest, VarietyTwinSelectsOnBestOfKAndSamplesSpreadAroundTheMode) {
 TEST_F(TrainTest, OffWalkableLossIsLoggedAndWeightedLowersItself) {
   const auto run = [](const std::string& name, double weight,
                       bool random_only = false) {
-    TrainOptions options = SmallRun(name, 2);
-    auto config = predictor::ModelConfigForRow("ours-20v");
-    EXPECT_TRUE(config.ok());
-    const predictor::ModelConfig small = options.model;
-    options.model = *config;
-    options.model.resnet_base_width = small.resnet_base_width;
-    options.model.aux_patches_per_scene = small.aux_patches_per_scene;
-    options.model.best_k = 4;
+    TrainOptions options = SmallTwinRun(name, "ours-20v", 2);
     options.model.w_off_walkable = weight;
     options.model.off_walkable_random_only = random_only;
     return Train(*training_, options);
@@ -305,8 +424,9 @@ TEST_F(TrainTest, OffWalkableLossIsLoggedAndWeightedLowersItself) {
   ASSERT_TRUE(pulled.ok()) << pulled.status();
   const EpochStats& f = free->history.back();
   const EpochStats& p = pulled->history.back();
-  std::printf("off-walkable loss after 2 epochs: weight 1e-9 %.5f, weight 5000 %.5f\n",
-              f.off_walkable, p.off_walkable);
+  std::printf(
+      "off-walkable loss after 2 epochs: weight 1e-9 %.5f, weight 5000 %.5f\n",
+      f.off_walkable, p.off_walkable);
   EXPECT_GT(f.off_walkable, 0);
   EXPECT_LT(p.off_walkable, f.off_walkable);
   // Without the mode the term scores the random samples only: the same

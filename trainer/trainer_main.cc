@@ -334,6 +334,27 @@ int main(int argc, char** argv) {
   eval_cmd->add_flag("--zero-maps", eval.zero_maps,
                      "Evaluate the checkpoints with their maps set to zero");
   eval_cmd
+      ->add_option("--select-on", eval.select_on,
+                   "Keep the checkpoints' samples on walkable ground: of "
+                   "--select-candidates draws per agent return the K with "
+                   "the fewest points off it (sample 0 stays the mode); "
+                   "'map' = the model's decoded map, 'labels' = the partial "
+                   "label layers training sees, 'none' = off")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"none", "map", "labels"}));
+  eval_cmd
+      ->add_option("--select-candidates", eval.select_candidates,
+                   "Draws per agent that --select-on chooses from")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  eval_cmd
+      ->add_option("--select-label-coverage", eval.select_label_coverage,
+                   "Label coverage of --select-on labels (training's is "
+                   "0.5; 1 = the full masks the evaluation scores against, "
+                   "an oracle)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  eval_cmd
       ->add_option("--seed", eval.seed,
                    "Seed of the checkpoints' noise draws (a run's own test "
                    "numbers come from its training --seed)")
