@@ -85,6 +85,12 @@ int main(int argc, char** argv) {
   predict_cmd->add_option("--samples", predict.samples, "Samples per agent")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  predict_cmd
+      ->add_option("--walkable-candidates", predict.walkable_candidates,
+                   "Draw this many samples per agent and keep --samples on "
+                   "the map's decoded walkable ground")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   predict_cmd->add_flag("--profile", predict.profile,
                         "Print a LibTorch profiler breakdown per case");
   predict_cmd->add_flag("--callgrind", predict.callgrind,

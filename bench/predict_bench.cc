@@ -70,7 +70,8 @@ absl::StatusOr<Case> ParseCase(const std::string& s) {
 // window within ~100 px of each other; fixed seeds (deterministic input and
 // noise, identical across builds).
 void FillCase(Case& c, const std::shared_ptr<const serving::Servable>& sv,
-              int obs_len, int samples, uint32_t seed) {
+              int obs_len, int samples, int walkable_candidates,
+              uint32_t seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> ux(60, kWidth - 60), uy(60, kHeight - 60),
       near(-50, 50);
@@ -80,6 +81,7 @@ void FillCase(Case& c, const std::shared_ptr<const serving::Servable>& sv,
     serving::WindowInput& in = c.inputs[w];
     in.servable = sv;
     in.num_samples = samples;
+    in.walkable_candidates = walkable_candidates;
     in.seed = static_cast<uint64_t>(seed) * 1000 + w + 1;
     const double cx = ux(rng), cy = uy(rng);
     for (int a = 0; a < c.agents; ++a) {
@@ -199,7 +201,7 @@ absl::Status RunPredictBench(const PredictBenchOptions& options) {
   for (size_t i = 0; i < options.cases.size(); ++i) {
     ASSIGN_OR_RETURN(Case c, ParseCase(options.cases[i]));
     FillCase(c, sv, config.obs_len, options.samples,
-             static_cast<uint32_t>(i + 1));
+             options.walkable_candidates, static_cast<uint32_t>(i + 1));
     cases.push_back(std::move(c));
   }
   std::ofstream dump;
@@ -243,10 +245,16 @@ absl::Status RunPredictBench(const PredictBenchOptions& options) {
   }
   if (options.callgrind) DCM_CALLGRIND_TOGGLE();
   std::printf("PredictWindows, paper config, %lldx%lld map, %d thread(s), %d "
-              "sample(s), %d calls per case (interleaved), %.1f ms idle before "
-              "each\n",
+              "sample(s)%s, %d calls per case (interleaved), %.1f ms idle "
+              "before each\n",
               static_cast<long long>(kHeight), static_cast<long long>(kWidth),
-              options.threads, options.samples, options.reps, options.gap_ms);
+              options.threads, options.samples,
+              options.walkable_candidates > options.samples
+                  ? absl::StrFormat(" kept of %d on walkable ground",
+                                    options.walkable_candidates)
+                        .c_str()
+                  : "",
+              options.reps, options.gap_ms);
   if (!options.allocator.empty()) std::printf("%s\n", options.allocator.c_str());
   std::printf("%-8s %8s %10s %10s %10s %14s\n", "case", "agents", "p50 ms",
               "p10 ms", "p90 ms", "agents/s @p50");

@@ -22,6 +22,9 @@ struct PredictBenchOptions {
   // LibTorch intra-op threads.
   int threads = 1;
   int samples = 1;
+  // > samples: draw this many per agent and keep `samples` on the map's
+  // walkable ground (WindowInput::walkable_candidates).
+  int walkable_candidates = 0;
   // Sleep this long before each timed call (0 = back to back): a server at
   // light load predicts after idle gaps, with whatever the caches kept.
   double gap_ms = 0;

@@ -45,6 +45,7 @@ struct PredictFlags {
   std::string tracks;
   std::string units = "pixels";
   int samples = 1;
+  int walkable_candidates = 0;
   uint64_t seed = 0;
   int64_t map_version = 0;
   int64_t weights_version = 0;
@@ -178,6 +179,7 @@ int RunPredict(Client& client, const PredictFlags& f) {
   request.set_scene(f.scene);
   request.set_units(units);
   request.set_num_samples(f.samples);
+  request.set_walkable_candidates(f.walkable_candidates);
   request.set_seed(f.seed);
   request.set_map_version(f.map_version);
   request.set_weights_version(f.weights_version);
@@ -463,6 +465,13 @@ int RunCli(int argc, char** argv) {
   predict->add_option("--samples", pf.samples, "Samples per agent")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  predict
+      ->add_option("--walkable-candidates", pf.walkable_candidates,
+                   "Keep the samples on walkable ground: draw this many per "
+                   "agent, return the --samples least off the scene map's "
+                   "decoded walkable ground (0 = off)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   predict->add_option("--seed", pf.seed, "0 = fresh noise")->capture_default_str();
   predict->add_option("--map-version", pf.map_version,
                       "Pin this request to a loaded map version");

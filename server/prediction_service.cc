@@ -11,6 +11,7 @@
 #include "server/logging.h"
 #include "server/proto_convert.h"
 #include "server/status_util.h"
+#include "serving/engine.h"
 #include "serving/fallback.h"
 
 namespace dcm::server {
@@ -88,6 +89,9 @@ void PredictionServiceImpl::RunPredict(const dcm::v1::PredictRequest& request,
   const absl::StatusOr<int> num_samples =
       ValidateNumSamples(request.num_samples(), context_->limits);
   if (!num_samples.ok()) return done(num_samples.status());
+  const absl::StatusOr<int> candidates = ValidateWalkableCandidates(
+      request.walkable_candidates(), context_->limits);
+  if (!candidates.ok()) return done(candidates.status());
   if (request.map_version() < 0 || request.weights_version() < 0) {
     return done(absl::InvalidArgumentError(
         request.map_version() < 0 ? "map_version: must be >= 0"
@@ -113,11 +117,21 @@ void PredictionServiceImpl::RunPredict(const dcm::v1::PredictRequest& request,
   absl::StatusOr<std::vector<std::vector<Point2>>> tracks = ValidateTracks(
       request.agents(), *meters, s->obs_len, &s->scene, context_->limits);
   if (!tracks.ok()) return done(tracks.status());
+  if (*candidates > *num_samples &&
+      (!s->weights->config().use_maps || !s->weights->config().use_labels)) {
+    return done(absl::FailedPreconditionError(absl::StrCat(
+        "walkable_candidates: scene '", s->scene.name,
+        "' is served by weights v", s->weights_version,
+        ", which have no decoded map to select on (",
+        s->weights->config().use_maps ? "trained without labels" : "no maps",
+        ")")));
+  }
 
   BatchItem item;
   item.input.servable = s;
   item.input.observed = *std::move(tracks);
   item.input.num_samples = *num_samples;
+  item.input.walkable_candidates = *candidates;
   item.input.seed = request.seed();
   item.group = s->weights.get();
   item.deadline = deadline;

@@ -124,6 +124,8 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Create(ServerOptions options) {
   if (options.limits.max_agents < 1 || options.limits.max_samples < 1)
     return absl::InvalidArgumentError(
         "max_agents and max_samples: must be >= 1");
+  if (options.limits.max_candidates < 0)
+    return absl::InvalidArgumentError("max_candidates: must be >= 0");
   if (options.admin_token.empty() && !options.insecure_admin &&
       !IsLoopbackAddress(options.address)) {
     return absl::FailedPreconditionError(absl::StrCat(

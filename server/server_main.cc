@@ -73,6 +73,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-samples", o.limits.max_samples, "Samples per agent")
       ->capture_default_str();
+  app.add_option("--max-candidates", o.limits.max_candidates,
+                 "Samples per agent a request may ask to keep on walkable "
+                 "ground from (PredictRequest.walkable_candidates)")
+      ->capture_default_str();
   app.add_option("--max-upload-bytes", o.max_upload_bytes,
                  "Largest UploadScene payload (image + labels)")
       ->capture_default_str();

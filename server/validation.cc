@@ -36,6 +36,17 @@ absl::StatusOr<int> ValidateNumSamples(int num_samples,
   return num_samples;
 }
 
+absl::StatusOr<int> ValidateWalkableCandidates(int walkable_candidates,
+                                               const RequestLimits& limits) {
+  if (walkable_candidates < 0 ||
+      walkable_candidates > limits.max_candidates) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "walkable_candidates: ", walkable_candidates, " is out of range 0..",
+        limits.max_candidates, " (0 = no selection)"));
+  }
+  return walkable_candidates;
+}
+
 absl::StatusOr<bool> IsMeters(int units) {
   switch (units) {
     case dcm::v1::UNITS_UNSPECIFIED:

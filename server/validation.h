@@ -23,6 +23,9 @@ struct RequestLimits {
   int max_agents = 256;
   // Samples per agent (--max-samples); num_samples 0 means 1.
   int max_samples = 20;
+  // Candidates per agent a request may ask to select from
+  // (--max-candidates; PredictRequest.walkable_candidates).
+  int max_candidates = 100;
   // A point is refused when it lies more than this many image sizes beyond
   // the scene's borders (1 = a point may be up to one width left of the
   // image, ...). Checked in pixels.
@@ -32,6 +35,11 @@ struct RequestLimits {
 // Returns num_samples (0 -> 1), or INVALID_ARGUMENT "num_samples: ...".
 absl::StatusOr<int> ValidateNumSamples(int num_samples,
                                        const RequestLimits& limits);
+
+// Returns walkable_candidates, or INVALID_ARGUMENT "walkable_candidates: ..."
+// when it is negative or above limits.max_candidates.
+absl::StatusOr<int> ValidateWalkableCandidates(int walkable_candidates,
+                                               const RequestLimits& limits);
 
 // Returns true for UNITS_METERS (false for pixels / unspecified);
 // INVALID_ARGUMENT "units: ..." for an unknown value.

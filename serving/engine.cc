@@ -4,6 +4,8 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <mutex>
 #include <random>
@@ -16,6 +18,8 @@
 #include "common/status.h"
 #include "predictor/context_maps.h"
 #include "predictor/deep_context_model.h"
+#include "predictor/map_auxiliary.h"
+#include "predictor/sample_selection.h"
 #include "predictor/sgan.h"
 #include "predictor/torch_call.h"
 
@@ -32,6 +36,12 @@ struct LoadedWeights::Rep {
 
 struct LoadedMap::Rep {
   torch::Tensor map;  // [F, H, W] float32, contiguous, inference tensor
+  // The walkable ground MapDecoder_S decodes from `map`, on first use
+  // (WalkableGround): most maps are never asked to select samples.
+  mutable std::once_flag ground_once;
+  mutable absl::Status ground_status;
+  mutable predictor::GroundImage ground;
+  mutable std::atomic<int64_t> ground_bytes{0};
 };
 
 LoadedWeights::LoadedWeights(std::unique_ptr<Rep> rep) : rep_(std::move(rep)) {}
@@ -48,7 +58,8 @@ int64_t LoadedMap::features() const { return rep_->map.size(0); }
 int64_t LoadedMap::height() const { return rep_->map.size(1); }
 int64_t LoadedMap::width() const { return rep_->map.size(2); }
 int64_t LoadedMap::bytes() const {
-  return static_cast<int64_t>(rep_->map.nbytes());
+  return static_cast<int64_t>(rep_->map.nbytes()) +
+         rep_->ground_bytes.load(std::memory_order_relaxed);
 }
 
 namespace {
@@ -92,7 +103,39 @@ torch::Tensor WindowNoise(const predictor::ModelConfig& config, uint64_t seed,
   return torch::rand(shape, gen, torch::kFloat) * 2.0 - 1.0;
 }
 
+// Samples a window draws: walkable_candidates when that exceeds num_samples.
+int DrawsOf(const WindowInput& w) {
+  return std::max(w.num_samples, w.walkable_candidates);
+}
+
 }  // namespace
+
+absl::StatusOr<const predictor::GroundImage*> WalkableGround(
+    const LoadedMap& map, const LoadedWeights& weights) {
+  const predictor::ModelConfig& config = weights.config();
+  if (!config.use_maps || !config.use_labels) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "weights v", weights.version(),
+        config.use_maps ? " were trained without labels (use_labels=false): "
+                          "their MapDecoder_S never learned walkable ground"
+                        : " have no maps (use_maps=false)"));
+  }
+  const LoadedMap::Rep& rep = map.rep();
+  std::call_once(rep.ground_once, [&]() {
+    rep.ground_status = TorchCall("WalkableGround", [&]() -> absl::Status {
+      c10::InferenceMode guard;
+      rep.ground = predictor::DecodeWalkableGround(
+          *weights.rep().model->auxiliary()->decoder_s(), rep.map);
+      return absl::OkStatus();
+    });
+    if (rep.ground_status.ok()) {
+      rep.ground_bytes.store(static_cast<int64_t>(rep.ground.off.size()),
+                             std::memory_order_relaxed);
+    }
+  });
+  if (!rep.ground_status.ok()) return rep.ground_status;
+  return &rep.ground;
+}
 
 void SetTorchThreads(int n) { at::set_num_threads(n < 1 ? 1 : n); }
 
@@ -186,7 +229,7 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
   const LoadedWeights& weights = *windows[0]->servable->weights;
   const predictor::ModelConfig& config = weights.config();
   const int obs = config.obs_len, pred = config.pred_len;
-  int k = 0;
+  int k = 0, draws = 0;
   int64_t agents = 0;
   for (const WindowInput* w : windows) {
     if (w->servable->weights.get() != &weights) {
@@ -199,8 +242,13 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
       return absl::InvalidArgumentError("PredictWindows: window without agent");
     if (w->num_samples < 1)
       return absl::InvalidArgumentError("PredictWindows: num_samples < 1");
-    if (k != 0 && w->num_samples != k) {
-      // Different K per window: predict them apart (K is one loop bound).
+    if (w->walkable_candidates < 0) {
+      return absl::InvalidArgumentError(
+          "PredictWindows: walkable_candidates < 0");
+    }
+    if (k != 0 && (w->num_samples != k || DrawsOf(*w) != draws)) {
+      // Different K (or draws) per window: predict them apart (one loop
+      // bound).
       std::vector<WindowSamples> out;
       for (const WindowInput* one : windows) {
         PredictTiming one_timing;
@@ -217,6 +265,7 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
       return out;
     }
     k = w->num_samples;
+    draws = DrawsOf(*w);
     for (const auto& track : w->observed) {
       if (static_cast<int>(track.size()) != obs) {
         return absl::InvalidArgumentError(
@@ -230,6 +279,14 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
       }
     }
     agents += static_cast<int64_t>(w->observed.size());
+  }
+  // The grounds to select on, decoded before the forward pass.
+  std::vector<const predictor::GroundImage*> grounds(windows.size(), nullptr);
+  if (draws > k) {
+    for (size_t w = 0; w < windows.size(); ++w) {
+      ASSIGN_OR_RETURN(grounds[w],
+                       WalkableGround(*windows[w]->servable->map, weights));
+    }
   }
 
   std::vector<WindowSamples> out;
@@ -271,7 +328,8 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
       sse[2 * w + 1] = b;
       if (config.noise_dim > 0) {
         noise.push_back(WindowNoise(config, in.seed != 0 ? in.seed : FreshSeed(),
-                                    k, static_cast<int64_t>(in.observed.size())));
+                                    draws,
+                                    static_cast<int64_t>(in.observed.size())));
       }
     }
     predictor::TrajectoryBatch batch;
@@ -292,10 +350,11 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
     predictor::TrajectoryGenerator generator = weights.rep().model->generator();
     const torch::Tensor last = batch.obs_abs.select(0, obs - 1);
     const absl::Time model_start = absl::Now();
-    // All k samples in one batched pass (the encoder runs once).
+    // All samples in one batched pass (the encoder runs once).
     const torch::Tensor result =
         (torch::cumsum(generator->ForwardSamples(
-                           batch, config.use_maps ? maps.get() : nullptr, k, z),
+                           batch, config.use_maps ? maps.get() : nullptr,
+                           draws, z),
                        1) +
          last.unsqueeze(0).unsqueeze(0))
             .to(torch::kDouble)
@@ -310,14 +369,26 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
     for (int64_t w = 0; w < s; ++w) {
       const int64_t begin = sse[2 * w], end = sse[2 * w + 1];
       WindowSamples& ws = out[w];
-      ws.assign(k, std::vector<std::vector<Point2>>(end - begin,
-                                                    std::vector<Point2>(pred)));
-      for (int i = 0; i < k; ++i)
+      ws.assign(draws, std::vector<std::vector<Point2>>(
+                           end - begin, std::vector<Point2>(pred)));
+      for (int i = 0; i < draws; ++i)
         for (int t = 0; t < pred; ++t)
           for (int64_t a = begin; a < end; ++a) {
             const double* p = r + ((static_cast<int64_t>(i) * pred + t) * agents + a) * 2;
             ws[i][a - begin][t] = Point2{p[0], p[1]};
           }
+      if (draws == k) continue;
+      // Keep, per agent, the k candidates least off walkable ground.
+      WindowSamples kept(k, std::vector<std::vector<Point2>>(end - begin));
+      std::vector<predictor::Trajectory> candidates(draws);
+      for (int64_t a = 0; a < end - begin; ++a) {
+        for (int i = 0; i < draws; ++i) candidates[i] = std::move(ws[i][a]);
+        ASSIGN_OR_RETURN(const std::vector<int> order,
+                         predictor::SelectOnGround(*grounds[w], candidates, k,
+                                                   config.mode_first_sample));
+        for (int i = 0; i < k; ++i) kept[i][a] = std::move(candidates[order[i]]);
+      }
+      ws = std::move(kept);
     }
     if (timing != nullptr)
       timing->outputs = absl::ToDoubleSeconds(absl::Now() - model_end);

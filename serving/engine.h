@@ -17,6 +17,9 @@
 // nullopt, noise) takes; the result equals that call for the same
 // checkpoint and batch (serving_test checks it). Seed 0 draws s from a
 // process-wide thread-safe random source (a different s every window).
+// A window with walkable_candidates M > K draws with K replaced by M, and
+// returns per agent the K that predictor::SelectOnGround keeps on the
+// map's WalkableGround (the mode first when config.mode_first_sample).
 #ifndef DCM_SERVING_ENGINE_H_
 #define DCM_SERVING_ENGINE_H_
 
@@ -30,6 +33,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "predictor/model_config.h"
+#include "predictor/sample_selection.h"
 #include "serving/servable.h"
 
 namespace dcm::serving {
@@ -73,6 +77,15 @@ class LoadedMap {
   const std::unique_ptr<Rep> rep_;
 };
 
+// Where `map` (loaded for `weights`) is not walkable: MapDecoder_S's
+// walkable score is negative (predictor::DecodeWalkableGround). Decoded on
+// the first call and kept with the map (then counted in map.bytes(), one
+// byte per pixel); thread-safe. FAILED_PRECONDITION for weights without
+// maps or trained without labels (use_labels = false: their decoder never
+// learned walkability); INTERNAL if decoding fails.
+absl::StatusOr<const predictor::GroundImage*> WalkableGround(
+    const LoadedMap& map, const LoadedWeights& weights);
+
 // Sets LibTorch's intra-op thread count (process-wide; n >= 1).
 void SetTorchThreads(int n);
 
@@ -115,7 +128,9 @@ absl::Status WarmUp(const std::shared_ptr<const Servable>& servable);
 // may be mixed). Precondition: all windows share one LoadedWeights (the
 // same servable->weights pointer; FAILED_PRECONDITION otherwise) and were
 // validated (point counts, finite coordinates; INVALID_ARGUMENT otherwise).
-// A window of weights with maps needs servable->map. Noise: see the top of
+// A window of weights with maps needs servable->map; one with
+// walkable_candidates > num_samples needs WalkableGround (its error
+// otherwise). Noise: see the top of
 // this file. Returns one WindowSamples per window, in order.
 // `timing`, when not null, gets where the call's time went.
 // Thread-safe: several threads may predict on the same weights at once.

@@ -4,9 +4,11 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "gtest/gtest.h"
+#include "predictor/sample_selection.h"
 #include "serving/model_manager.h"
 #include "serving/test_util.h"
 #include "trainer/publish.h"
@@ -154,6 +156,78 @@ TEST_F(EngineTest, SeedZeroDrawsFreshNoiseAndBadInputIsRefused) {
   in.observed[0][3].x = std::nan("");
   EXPECT_EQ(PredictWindows(absl::MakeConstSpan(&ptr, 1)).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// walkable_candidates M > K: the K of each agent are what SelectOnGround
+// keeps of the M samples a plain M-sample call returns, on the ground the
+// trainer's DeepContextModel decodes from the same map.
+TEST_F(EngineTest, WalkableCandidatesKeepWhatSelectOnGroundKeepsOfTheDraws) {
+  const auto alpha = Get("alpha");
+  ASSERT_NE(alpha, nullptr);
+  const predictor::ModelConfig config = testing::TinyConfig();
+  const int k = 3, m = 16, agents = 4;
+  const auto tracks = testing::Tracks(agents, config.obs_len, 20, 15);
+  WindowInput all{alpha, tracks, m, 42};
+  WindowInput kept{alpha, tracks, k, 42, m};
+  const WindowInput* ptr_all = &all;
+  const WindowInput* ptr_kept = &kept;
+  const int64_t map_bytes = alpha->map->bytes();
+  auto candidates = PredictWindows(absl::MakeConstSpan(&ptr_all, 1));
+  auto got = PredictWindows(absl::MakeConstSpan(&ptr_kept, 1));
+  ASSERT_TRUE(candidates.ok()) << candidates.status();
+  ASSERT_TRUE(got.ok()) << got.status();
+  ASSERT_EQ((*got)[0].size(), static_cast<size_t>(k));
+
+  auto ground = WalkableGround(*alpha->map, *alpha->weights);
+  ASSERT_TRUE(ground.ok()) << ground.status();
+  EXPECT_EQ(alpha->map->bytes(), map_bytes + 64 * 80);  // one byte per pixel
+  // The trainer's decoding of the same checkpoint's map gives this ground.
+  std::vector<predictor::MapSize> sizes;
+  for (const auto& s : testing::TestScenes()) sizes.push_back({s.height, s.width});
+  auto model = predictor::DeepContextModel::Create(config, sizes);
+  ASSERT_TRUE(model.ok());
+  ASSERT_TRUE((*model)->Load(model_dir_).ok());
+  auto scores = (*model)->DecodeLabels(0);  // alpha = scene 0
+  ASSERT_TRUE(scores.ok()) << scores.status();
+  const torch::Tensor off = (*scores)[0].lt(0).to(torch::kUInt8).contiguous();
+  ASSERT_EQ((*ground)->off.size(), static_cast<size_t>(off.numel()));
+  EXPECT_TRUE(std::equal((*ground)->off.begin(), (*ground)->off.end(),
+                         off.data_ptr<uint8_t>()));
+
+  int off_first = 0, off_kept = 0;
+  for (int a = 0; a < agents; ++a) {
+    std::vector<predictor::Trajectory> agent;
+    for (const auto& sample : (*candidates)[0]) agent.push_back(sample[a]);
+    auto order = predictor::SelectOnGround(**ground, agent, k,
+                                           config.mode_first_sample);
+    ASSERT_TRUE(order.ok()) << order.status();
+    for (int i = 0; i < k; ++i) {
+      EXPECT_EQ((*got)[0][i][a], agent[(*order)[i]]) << "agent " << a;
+      off_kept += *predictor::CountOffGround(**ground, (*got)[0][i][a]);
+      off_first += *predictor::CountOffGround(**ground, agent[i]);
+    }
+  }
+  EXPECT_LT(off_kept, off_first);
+
+  kept.walkable_candidates = -1;
+  EXPECT_EQ(PredictWindows(absl::MakeConstSpan(&ptr_kept, 1)).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(EngineTest, WalkableGroundNeedsWeightsTrainedWithLabels) {
+  predictor::ModelConfig config = testing::TinyConfig();
+  config.use_labels = false;
+  const std::string dir = tmp_.path() + "/no_labels";
+  testing::SaveTinyModel(dir, 3, config);
+  auto weights = LoadWeights(dir, config, 1);
+  ASSERT_TRUE(weights.ok()) << weights.status();
+  auto map = LoadMap(dir + "/maps/0/map.pt", **weights, 64, 80);
+  ASSERT_TRUE(map.ok()) << map.status();
+  const absl::StatusOr<const predictor::GroundImage*> ground =
+      WalkableGround(**map, **weights);
+  EXPECT_EQ(ground.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(ground.status().message().find("use_labels"), std::string::npos)
+      << ground.status();
 }
 
 TEST_F(EngineTest, EncodesAnImageAtItsResolution) {

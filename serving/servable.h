@@ -55,6 +55,10 @@ struct WindowInput {
   int num_samples = 1;
   // 0 = fresh noise; otherwise deterministic for (seed, versions, input).
   uint64_t seed = 0;
+  // > num_samples: draw this many samples per agent and return the
+  // num_samples least off the map's walkable ground (engine.h,
+  // WalkableGround; predictor::SelectOnGround). Otherwise no selection.
+  int walkable_candidates = 0;
 };
 
 // samples[k][b] = pred_len points of agent b in sample k, pixels.

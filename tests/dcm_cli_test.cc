@@ -129,6 +129,13 @@ TEST_F(DcmCliTest, PredictJsonHasTheRequestedShape) {
       Dcm("predict --scene synth --tracks " + json + " --samples 2 --seed 5 --json");
   ASSERT_EQ(again.exit_code, 0) << again.err;
   EXPECT_EQ(nlohmann::json::parse(again.out)["agents"], out["agents"]);
+  // Kept on walkable ground: two of 30 draws per agent.
+  const CommandResult kept = Dcm("predict --scene synth --tracks " + json +
+                                 " --samples 2 --seed 5 --walkable-candidates 30 --json");
+  ASSERT_EQ(kept.exit_code, 0) << kept.err;
+  const nlohmann::json kept_out = nlohmann::json::parse(kept.out);
+  ASSERT_EQ(kept_out["agents"].size(), 3u) << kept.out;
+  EXPECT_EQ(kept_out["agents"][0]["samples"].size(), 2u);
 }
 
 TEST_F(DcmCliTest, PngDrawsPredictionsOverTheImage) {
@@ -171,6 +178,13 @@ TEST_F(DcmCliTest, BadInputExitsOneWithTheCodeName) {
   EXPECT_EQ(too_many_samples.exit_code, 1);
   EXPECT_NE(too_many_samples.err.find("INVALID_ARGUMENT"), std::string::npos)
       << too_many_samples.err;
+  const CommandResult too_many_candidates =
+      Dcm("predict --scene synth --tracks " + WriteCsv(1, kObsLen) +
+          " --walkable-candidates 1000");
+  EXPECT_EQ(too_many_candidates.exit_code, 1);
+  EXPECT_NE(too_many_candidates.err.find("INVALID_ARGUMENT: walkable_candidates: "),
+            std::string::npos)
+      << too_many_candidates.err;
 }
 
 TEST_F(DcmCliTest, UsageAndLocalFileErrorsExitTwo) {

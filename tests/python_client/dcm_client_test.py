@@ -194,6 +194,11 @@ class PredictTest(ServerTestCase):
         self.assertEqual(ENV.client.predict("synth", walk()).trajectories.shape,
                          (2, 1, ENV.pred_len, 2))
 
+    def test_walkable_candidates_return_samples_per_agent(self):
+        p = ENV.client.predict("synth", walk(), samples=3, seed=11, walkable_candidates=30)
+        self.assertEqual(p.trajectories.shape, (2, 3, ENV.pred_len, 2))
+        self.assertTrue(np.isfinite(p.trajectories).all())
+
     def test_array_input_gets_index_ids_and_the_same_answer(self):
         tracks = walk(3)
         as_dict = ENV.client.predict("synth", tracks, samples=2, seed=5)
@@ -265,6 +270,8 @@ class PredictTest(ServerTestCase):
             ("negative map version", walk(1), {"map_version": -1}, "map_version", None),
             ("negative weights version", walk(1), {"weights_version": -2},
              "weights_version", None),
+            ("candidates above --max-candidates", walk(1), {"walkable_candidates": 101},
+             "walkable_candidates", None),
         ]
         for what, tracks, kwargs, field, agent in cases:
             with self.subTest(what):

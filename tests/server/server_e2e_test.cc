@@ -166,6 +166,22 @@ class ServerE2ETest : public ::testing::Test {
         ->Predict(context.get(), request, response);
   }
 
+  // Scene `scene` of the store as a separate manager serves it (to predict
+  // directly what the server should answer); null on failure.
+  std::shared_ptr<const serving::Servable> DirectServable(
+      const std::string& scene) {
+    serving::ManagerOptions mo;
+    mo.store_root = store_;
+    mo.use_inotify = false;
+    mo.poll_interval = absl::ZeroDuration();
+    auto manager = serving::ModelManager::Create(mo);
+    EXPECT_TRUE(manager.ok()) << manager.status();
+    if (!manager.ok() || !(*manager)->Start().ok()) return nullptr;
+    auto servable = (*manager)->Acquire(scene);
+    EXPECT_TRUE(servable.ok()) << servable.status();
+    return servable.ok() ? *servable : nullptr;
+  }
+
   int ObsLen() {
     dcm::v1::GetStatusResponse status;
     auto context = Context();
@@ -239,17 +255,10 @@ TEST_F(ServerE2ETest, PredictionOverRpcEqualsPredictWindowsOnTheSameCheckpoint) 
   ASSERT_EQ(response.agents_size(), 3);
 
   // The same checkpoint loaded by a separate manager, predicted directly.
-  serving::ManagerOptions mo;
-  mo.store_root = store_;
-  mo.use_inotify = false;
-  mo.poll_interval = absl::ZeroDuration();
-  auto manager = serving::ModelManager::Create(mo);
-  ASSERT_TRUE(manager.ok()) << manager.status();
-  ASSERT_TRUE((*manager)->Start().ok());
-  auto servable = (*manager)->Acquire("alpha");
-  ASSERT_TRUE(servable.ok()) << servable.status();
+  const auto servable = DirectServable("alpha");
+  ASSERT_NE(servable, nullptr);
   serving::WindowInput input;
-  input.servable = *servable;
+  input.servable = servable;
   input.observed = tracks;
   input.num_samples = 4;
   input.seed = 42;
@@ -325,6 +334,64 @@ TEST_F(ServerE2ETest, TwentySamplesAreTwentyDistinctTrajectoriesPerAgent) {
       }
     }
   }
+}
+
+// walkable_candidates: the server returns what PredictWindows selects of
+// that many draws (distinct samples per agent), and refuses it for weights
+// without a decoded map, naming the field.
+TEST_F(ServerE2ETest, WalkableCandidatesSelectOnTheMapAndNeedOne) {
+  Start();
+  const auto tracks = Tracks(3, ObsLen());
+  PredictRequest request = Request("alpha", tracks, 5, 7);
+  request.set_walkable_candidates(40);
+  PredictResponse response;
+  const grpc::Status s = Predict(request, &response);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+
+  const auto servable = DirectServable("alpha");
+  ASSERT_NE(servable, nullptr);
+  const serving::WindowInput input{servable, tracks, 5, 7, 40};
+  const serving::WindowInput* inputs[] = {&input};
+  auto direct = serving::PredictWindows(inputs);
+  ASSERT_TRUE(direct.ok()) << direct.status();
+  const serving::WindowSamples& expected = (*direct)[0];
+  ASSERT_EQ(response.agents_size(), 3);
+  for (int b = 0; b < 3; ++b) {
+    ASSERT_EQ(response.agents(b).samples_size(), 5);
+    for (int k = 0; k < 5; ++k) {
+      const auto& sk = response.agents(b).samples(k);
+      for (int t = 0; t < sk.points_size(); ++t) {
+        EXPECT_NEAR(sk.points(t).x(), expected[k][b][t].x, 1e-4);
+        EXPECT_NEAR(sk.points(t).y(), expected[k][b][t].y, 1e-4);
+      }
+      for (int m = 0; m < k; ++m) {
+        const auto& sm = response.agents(b).samples(m);
+        double gap = 0;
+        for (int t = 0; t < sk.points_size(); ++t) {
+          gap = std::max(gap, std::hypot(sk.points(t).x() - sm.points(t).x(),
+                                         sk.points(t).y() - sm.points(t).y()));
+        }
+        EXPECT_GT(gap, 1e-6) << "agent " << b << " samples " << m << ", " << k;
+      }
+    }
+  }
+
+  // A server whose weights were trained without labels has no walkable
+  // ground to select on.
+  const std::string model = tmp_.path() + "/no_labels";
+  dcm::testing::SaveTinyModel(model, 3, /*use_labels=*/false);
+  ServerOptions o = Options();
+  o.store_root = tmp_.path() + "/no_labels_store";
+  ASSERT_TRUE(trainer::PublishModel(model, o.store_root, {}).ok());
+  Start(o);
+  PredictResponse refused;
+  const grpc::Status r = Predict(request, &refused);
+  EXPECT_EQ(r.error_code(), grpc::StatusCode::FAILED_PRECONDITION)
+      << r.error_message();
+  EXPECT_TRUE(absl::StartsWith(r.error_message(), "walkable_candidates: "))
+      << r.error_message();
+  request.set_walkable_candidates(0);
+  EXPECT_TRUE(Predict(request, &refused).ok());
 }
 
 TEST_F(ServerE2ETest, PublishedV2IsServedAndResponsesSayV2) {
@@ -609,6 +676,13 @@ TEST_F(ServerE2ETest, EveryBadPredictionInputGetsItsCodeAndNamesTheField) {
       {"num_samples negative",
        [](PredictRequest* r) { r->set_num_samples(-1); },
        grpc::StatusCode::INVALID_ARGUMENT, "num_samples: "},
+      {"walkable_candidates negative",
+       [](PredictRequest* r) { r->set_walkable_candidates(-3); },
+       grpc::StatusCode::INVALID_ARGUMENT, "walkable_candidates: -3 is out"},
+      {"walkable_candidates too large",
+       [](PredictRequest* r) { r->set_walkable_candidates(101); },
+       grpc::StatusCode::INVALID_ARGUMENT,
+       "walkable_candidates: 101 is out of range 0..100"},
       {"bad units",
        [](PredictRequest* r) { r->set_units(static_cast<dcm::v1::Units>(9)); },
        grpc::StatusCode::INVALID_ARGUMENT, "units: "},

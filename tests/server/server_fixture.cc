@@ -13,8 +13,10 @@
 
 namespace dcm::testing {
 
-void SaveTinyModel(const std::string& dir, uint64_t seed) {
-  serving::testing::SaveTinyModel(dir, seed);
+void SaveTinyModel(const std::string& dir, uint64_t seed, bool use_labels) {
+  predictor::ModelConfig config = serving::testing::TinyConfig();
+  config.use_labels = use_labels;
+  serving::testing::SaveTinyModel(dir, seed, config);
 }
 
 void WriteZeroMap(const std::string& file, int64_t features, int64_t height,

@@ -21,7 +21,9 @@ namespace dcm::testing {
 // Saves a freshly initialised tiny model (seed `seed`; scenes "alpha" 64x80
 // with a homography of 0.05 m/px offset (1, 2), "beta" 64x64 without) in
 // `dir` as Train()'s best dir: networks, maps/<i>/map.pt, model.json.
-void SaveTinyModel(const std::string& dir, uint64_t seed);
+// use_labels = false: the model of a row trained without labels.
+void SaveTinyModel(const std::string& dir, uint64_t seed,
+                   bool use_labels = true);
 
 // Writes a map tensor file [features, height, width] of zeros.
 void WriteZeroMap(const std::string& file, int64_t features, int64_t height,

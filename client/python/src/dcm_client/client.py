@@ -114,7 +114,7 @@ class Client:
     def predict(self, scene: str, tracks: Tracks, samples: int = 1, units: str = "pixels",
                 seed: Optional[int] = None, timeout: Optional[float] = None, *,
                 map_version: int = 0, weights_version: int = 0,
-                request_id: str = "") -> Prediction:
+                request_id: str = "", walkable_candidates: int = 0) -> Prediction:
         """Predicts the next pred_len positions of every agent, `samples` times.
 
         The agents of one call are one window: the network pools them together,
@@ -133,6 +133,10 @@ class Client:
           map_version, weights_version: pin this call to loaded versions
             (0 = what the server serves for the scene).
           request_id: echoed and logged by the server (it makes one if empty).
+          walkable_candidates: 0 = off; otherwise the server draws this many
+            samples per agent and returns the `samples` with the fewest points
+            where the scene's map decodes as not walkable (sample 0 stays the
+            mode); up to its --max-candidates.
 
         Returns:
           a Prediction: trajectories (agents, samples, pred_len, 2) plus the
@@ -141,8 +145,9 @@ class Client:
         Raises:
           DcmError: INVALID_ARGUMENT naming the field (agents[i].observed for a
             wrong point count, NaN or a point far outside the scene; agents;
-            num_samples; scene), FAILED_PRECONDITION (units: meters without a
-            homography), NOT_FOUND (unknown scene, pinned version not loaded),
+            num_samples; walkable_candidates; scene), FAILED_PRECONDITION (units:
+            meters without a homography; walkable_candidates for a model
+            without a decoded map), NOT_FOUND (unknown scene, pinned version not loaded),
             UNAVAILABLE, RESOURCE_EXHAUSTED, DEADLINE_EXCEEDED.
           ValueError, TypeError: tracks, units or seed that cannot be sent.
         """
@@ -150,7 +155,8 @@ class Client:
         request = dcm_pb2.PredictRequest(
             scene=scene, units=_units(units), num_samples=_int("samples", samples),
             seed=_seed(seed), map_version=_int("map_version", map_version),
-            weights_version=_int("weights_version", weights_version), request_id=request_id)
+            weights_version=_int("weights_version", weights_version), request_id=request_id,
+            walkable_candidates=_int("walkable_candidates", walkable_candidates))
         for agent_id, observed in zip(ids, arrays):
             agent = request.agents.add(id=agent_id)
             for x, y in observed.tolist():
