@@ -375,6 +375,21 @@ TEST_F(DcmTrainCliTest, EvalCheckpointMatchesTrainAndZeroMapsChangesIt) {
   EXPECT_NE(zeroed[1]["scenes"]["synth"]["pixels"]["ade"],
             plain[0]["scenes"]["synth"]["pixels"]["ade"]);
 
+  // Samples kept on walkable ground, named by their ground; --plots draws
+  // one sample for six windows and all of them for three.
+  const std::string plots = *dir_ + "/ours1_plots";
+  const nlohmann::json selected =
+      eval(" --checkpoint " + out + "/best --seed 2 --samples 4 --select-on "
+           "map --select-candidates 12 --plots " + plots);
+  ASSERT_EQ(selected.size(), 1u) << selected.dump();
+  EXPECT_EQ(selected[0]["model"], "ours1-on-map");
+  EXPECT_TRUE(std::filesystem::exists(plots + "/synth_ours1-on-map_examples.png"));
+  EXPECT_TRUE(std::filesystem::exists(plots + "/synth_ours1-on-map_samples.png"));
+  const nlohmann::json oracle =
+      eval(" --checkpoint " + out + "/best --seed 2 --samples 4 --select-on "
+           "labels --select-label-coverage 1");
+  EXPECT_EQ(oracle[0]["model"], "ours1-on-labels-coverage-1");
+
   const CommandResult missing = RunCommand(
       Train() + " eval" + SynthFlags() + " --checkpoint " + *dir_ + "/nope");
   EXPECT_NE(missing.exit_code, 0);

@@ -232,6 +232,15 @@ absl::Status RunEval(const EvalOptions& options) {
           RenderExamplePredictions(*model, scene, options.scenes.data_root,
                                    split[split_kind], windows, 6, path));
       spdlog::info("wrote {}", path);
+      if (options.num_samples > 1) {
+        const std::string samples_path =
+            absl::StrCat(options.plots_dir, "/", scene.spec.name, "_",
+                         model->name(), "_samples.png");
+        RETURN_IF_ERROR(RenderExamplePredictions(
+            *model, scene, options.scenes.data_root, split[split_kind],
+            windows, 3, samples_path, options.num_samples));
+        spdlog::info("wrote {}", samples_path);
+      }
     }
   }
   const std::string samples =

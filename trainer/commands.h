@@ -111,7 +111,9 @@ struct EvalOptions {
   std::string json_path;
   // Write the Markdown table here; empty = don't.
   std::string markdown_path;
-  // Write example predictions per scene and model as PNG here; empty = don't.
+  // Write example predictions per scene and model as PNG here (one sample
+  // for six test windows; with num_samples > 1 also every sample for
+  // three); empty = don't.
   std::string plots_dir;
 };
 // Prints the paper's Table I (ADE / FDE in pixels, then in metres) and the
