@@ -8,7 +8,7 @@ beyond two standard errors. Runs with different seeds are independent draws,
 so the comparison is unpaired.
 
 usage: scripts/compare_runs.py NAME_A=RUN_DIR[,RUN_DIR...] NAME_B=RUN_DIR[,...]
-       [--metric single|best_of|kde_nll|off_walkable|non_walkable|spread]
+       [--metric single|best_of|best_of_eval|kde_nll|off_walkable|non_walkable|spread]
        [--json FILE]
 
 A run directory is what `dcm-train train --out DIR` writes; its
@@ -18,7 +18,10 @@ default) and `best_of` compare its ADE / FDE tables. The sample metrics
 `dcm-train eval --checkpoint RUN_DIR/best --samples 20 --seed S --json
 RUN_DIR/eval20.json`: `kde_nll` (metres; the second value is the same in
 pixels), `off_walkable` / `non_walkable` (share of predicted points, in
-percent; the second value is the ground truth's), `spread` (metres, pixels).
+percent; the second value is the ground truth's), `spread` (metres, pixels),
+`best_of_eval` (best-of-K per agent, ADE / FDE in pixels, of that
+evaluation: what `best_of` says of the run's own results.json, for an
+evaluation with other flags, e.g. `eval --select-on map`).
 """
 import argparse
 import json
@@ -42,6 +45,9 @@ SAMPLE_METRICS = {
                      ('non-walkable %', 'truth %')),
     'spread': (lambda s: (s['metres']['spread'], s['pixels']['spread']),
                ('spread m', 'spread px')),
+    'best_of_eval': (lambda s: (s['pixels']['min_per_agent']['ade'],
+                                s['pixels']['min_per_agent']['fde']),
+                     ('best-of-K ADE px', 'FDE px')),
 }
 
 

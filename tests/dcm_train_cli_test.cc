@@ -387,8 +387,8 @@ TEST_F(DcmTrainCliTest, EvalCheckpointMatchesTrainAndZeroMapsChangesIt) {
   EXPECT_TRUE(std::filesystem::exists(plots + "/synth_ours1-on-map_samples.png"));
   const nlohmann::json oracle =
       eval(" --checkpoint " + out + "/best --seed 2 --samples 4 --select-on "
-           "labels --select-label-coverage 1");
-  EXPECT_EQ(oracle[0]["model"], "ours1-on-labels-coverage-1");
+           "labels --select-label-coverage 1 --select-label-margin 0");
+  EXPECT_EQ(oracle[0]["model"], "ours1-on-labels-coverage-1-margin-0");
 
   const CommandResult missing = RunCommand(
       Train() + " eval" + SynthFlags() + " --checkpoint " + *dir_ + "/nope");

@@ -183,6 +183,7 @@ absl::Status RunEval(const EvalOptions& options) {
   selection.candidates = options.select_candidates;
   selection.data_root = options.scenes.data_root;
   selection.labels.coverage = options.select_label_coverage;
+  selection.labels.margin_px = options.select_label_margin;
   const std::vector<SceneData> no_uploads;
   const bool uploads = loo && split_kind == Split::kTest;
   for (const std::string& dir : options.checkpoints) {
@@ -197,6 +198,9 @@ absl::Status RunEval(const EvalOptions& options) {
     if (selection.ground == SampleSelection::Ground::kLabels &&
         selection.labels.coverage != 0.5)
       name += absl::StrCat("-coverage-", selection.labels.coverage);
+    if (selection.ground == SampleSelection::Ground::kLabels &&
+        selection.labels.margin_px != 3)
+      name += absl::StrCat("-margin-", selection.labels.margin_px);
     ASSIGN_OR_RETURN(
         const std::vector<AddedScene> added,
         EncodeScenesAsUploads(dir, name, uploads ? scenes : no_uploads,

@@ -98,6 +98,9 @@ struct EvalOptions {
   // training's is 0.5). 1 selects on the full masks the evaluation scores
   // against: an oracle, for measuring what selection could do at best.
   double select_label_coverage = 0.5;
+  // Their boundary margin (maps::LabelOptions::margin_px; training's is 3).
+  // 0 with coverage 1 selects on exactly the masks the evaluation uses.
+  int select_label_margin = 3;
   // Seed of the checkpoints' noise draws; `train` evaluates with its own
   // --seed, so the same seed reproduces a run's results.json exactly.
   uint64_t seed = 1;

@@ -355,6 +355,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   eval_cmd
+      ->add_option("--select-label-margin", eval.select_label_margin,
+                   "Boundary margin (px) of --select-on labels (training's "
+                   "is 3; 0 with coverage 1 = exactly the evaluation's masks)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  eval_cmd
       ->add_option("--seed", eval.seed,
                    "Seed of the checkpoints' noise draws (a run's own test "
                    "numbers come from its training --seed)")
