@@ -338,6 +338,7 @@ class StreamReactor final
     request_.set_scene(scene_);
     request_.set_units(step_.units());
     request_.set_num_samples(step_.num_samples());
+    request_.set_walkable_candidates(step_.walkable_candidates());
     request_.set_seed(step_.seed());
     for (int i = 0; i < step_.agents_size(); ++i) {
       const std::deque<Point2>& track = history_[step_.agents(i).id()];

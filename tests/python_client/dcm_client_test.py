@@ -338,6 +338,13 @@ class StreamTest(ServerTestCase):
         p = ENV.client.predict("synth", tracks, samples=3, seed=21)
         np.testing.assert_array_equal(out[ENV.obs_len - 1].prediction.trajectories,
                                       p.trajectories)
+        # Kept on walkable ground the same way.
+        kept = list(ENV.client.stream("synth", window, samples=3, seed=21,
+                                      walkable_candidates=24))
+        np.testing.assert_array_equal(
+            kept[-1].prediction.trajectories,
+            ENV.client.predict("synth", tracks, samples=3, seed=21,
+                               walkable_candidates=24).trajectories)
         self.assertEqual(out[ENV.obs_len - 1].prediction.map_version, 1)
 
     def test_array_steps_and_a_live_generator(self):

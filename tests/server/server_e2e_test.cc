@@ -844,6 +844,7 @@ TEST_F(ServerE2ETest, PredictStreamAnswersEveryStepLikePredict) {
     if (t == 0) step.set_scene("alpha");
     step.set_seed(5);
     step.set_num_samples(2);
+    step.set_walkable_candidates(12);
     for (int a = 0; a < 2; ++a) {
       auto* o = step.add_agents();
       o->set_id("agent-" + std::to_string(a));
@@ -856,8 +857,10 @@ TEST_F(ServerE2ETest, PredictStreamAnswersEveryStepLikePredict) {
     EXPECT_EQ(answer.step(), t);
     EXPECT_EQ(answer.prediction().agents_size(), t + 1 < obs_len ? 0 : 2);
     if (t + 1 == obs_len) {
+      PredictRequest request = Request("alpha", tracks, 2, 5);
+      request.set_walkable_candidates(12);
       PredictResponse direct;
-      ASSERT_TRUE(Predict(Request("alpha", tracks, 2, 5), &direct).ok());
+      ASSERT_TRUE(Predict(request, &direct).ok());
       for (int a = 0; a < 2; ++a) {
         for (int k = 0; k < 2; ++k) {
           const auto& x = answer.prediction().agents(a).samples(k);

@@ -167,7 +167,8 @@ class Client:
 
     def stream(self, scene: str, steps: Iterable[Union[Mapping[Any, Any], np.ndarray]],
                samples: int = 1, units: str = "pixels", seed: Optional[int] = None,
-               timeout: Optional[float] = None) -> Iterator[StreamPrediction]:
+               timeout: Optional[float] = None, *,
+               walkable_candidates: int = 0) -> Iterator[StreamPrediction]:
         """Continuous observation over PredictStream: one answer per step.
 
         Args:
@@ -176,7 +177,8 @@ class Client:
             current position of every agent seen at that time step. The server
             keeps each agent's last obs_len positions; an agent missing from a
             step loses its history.
-          samples, units, seed: as for predict(), for every step.
+          samples, units, seed, walkable_candidates: as for predict(), for every
+            step.
           timeout: seconds for the whole stream; None = no deadline.
 
         Yields:
@@ -191,6 +193,7 @@ class Client:
         """
         units_value = _units(units)
         num_samples = _int("samples", samples)
+        candidates = _int("walkable_candidates", walkable_candidates)
         seed_value = _seed(seed)
         sent_ids: List[Tuple[str, ...]] = []
         refused: List[BaseException] = []
@@ -208,7 +211,8 @@ class Client:
                     refused.append(e)
                     return  # half-close: the server answers the steps sent
                 message = dcm_pb2.StreamStep(scene=scene, units=units_value,
-                                             num_samples=num_samples, seed=seed_value)
+                                             num_samples=num_samples, seed=seed_value,
+                                             walkable_candidates=candidates)
                 for agent_id, (x, y) in zip(ids, positions.tolist()):
                     message.agents.add(id=agent_id, position=dcm_pb2.Point(x=x, y=y))
                 sent_ids.append(ids)
