@@ -9,12 +9,19 @@ add_library(dcm_predictor
   constant_velocity.cc
   kalman.cc
   linear_predictor.cc
+  lstm_kernel.cc
   metrics.cc
   sample_metrics.cc
   sample_selection.cc
   model_config.cc
 )
 add_library(dcm::predictor ALIAS dcm_predictor)
+# The LSTM kernel's helpers pass vectors by value between inlined functions:
+# GCC's -Wpsabi note about the AVX calling convention concerns calls that
+# never happen (it fires where the clones are emitted, so the file is
+# compiled on its own, not in a unity batch).
+set_source_files_properties(lstm_kernel.cc PROPERTIES
+  SKIP_UNITY_BUILD_INCLUSION ON COMPILE_OPTIONS -Wno-psabi)
 target_include_directories(dcm_predictor PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dcm_predictor PUBLIC
   dcm::common absl::status absl::statusor absl::span absl::strings absl::str_format Eigen3::Eigen
@@ -39,8 +46,8 @@ dcm_torch_sources(dcm_model
 
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME predictor_test
-    SOURCES torch_archive_test.cc constant_velocity_test.cc kalman_test.cc linear_predictor_test.cc metrics_test.cc
-            sample_metrics_test.cc sample_selection_test.cc
+    SOURCES torch_archive_test.cc constant_velocity_test.cc kalman_test.cc linear_predictor_test.cc
+            lstm_kernel_test.cc metrics_test.cc sample_metrics_test.cc sample_selection_test.cc
     DEPS dcm::predictor PkgConfig::LIBZIP)
   # All LibTorch tests in one executable, run as one process (each torch
   # process costs ~0.7 s to start).

@@ -765,6 +765,50 @@ TEST(GeneratorTest, ForwardSamplesEqualsSeparateForwards) {
   }
 }
 
+// Without autograd the generator runs its LSTMs through LstmKernel (and the
+// decoder's input layer folded into the cell); the answers are LibTorch's
+// modules' answers (autograd on) up to float rounding, for every row, both
+// decoders, and batches above and below the kernel's block of four rows.
+TEST(GeneratorTest, InferencePathEqualsTheAutogradPath) {
+  torch::manual_seed(21);
+  struct Case {
+    const char* row;
+    bool residual;
+    bool decoder_map_read;
+    std::vector<int64_t> windows;
+  };
+  for (const Case& k :
+       {Case{"sgan", true, false, {2, 3, 1}}, Case{"sgan-p", false, false, {1}},
+        Case{"ours", true, false, {7, 5, 9}}, Case{"ours", false, false, {4}},
+        Case{"ours", true, true, {3, 2}}}) {
+    const TrajectoryBatch batch = MakeBatch(k.windows, 10, 8);
+    RowSetup setup(k.row);
+    setup.config.residual_decoder = k.residual;
+    setup.config.decoder_map_read = k.decoder_map_read;
+    const ModelConfig& c = setup.config;
+    TrajectoryGenerator g(c);
+    RandomizeOutputLayer(g);
+    std::vector<torch::Tensor> draws;
+    for (int i = 0; i < 3; ++i) draws.push_back(SampleNoise(c, batch));
+    const torch::Tensor z = torch::stack(draws);
+    const torch::Tensor with_grad =
+        g->ForwardSamples(batch, setup.used_maps(), 3, z).detach();
+    torch::Tensor inference;
+    {
+      c10::InferenceMode guard;
+      inference = g->ForwardSamples(batch, setup.used_maps(), 3, z);
+    }
+    ASSERT_EQ(inference.sizes(), with_grad.sizes()) << k.row;
+    const double diff = (inference - with_grad).abs().max().item<double>();
+    const double size = with_grad.abs().max().item<double>();
+    EXPECT_LT(diff, 1e-5 * std::max(1.0, size))
+        << k.row << " residual " << k.residual << " map read "
+        << k.decoder_map_read << ": max diff " << diff << " of " << size;
+    // Not a trivially equal pair: the outputs move.
+    EXPECT_GT(size, 1e-3) << k.row;
+  }
+}
+
 // The variety loss trains on the best of the k samples only: on a one-window
 // batch its gradient (w.r.t. every generator parameter) is the plain
 // trajectory loss's gradient of the best sample alone, and the other samples

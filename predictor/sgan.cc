@@ -2,8 +2,11 @@
 
 #include <algorithm>
 #include <cstring>
+#include <optional>
 #include <tuple>
 #include <utility>
+
+#include "predictor/lstm_kernel.h"
 
 namespace dcm::predictor {
 namespace {
@@ -114,6 +117,80 @@ DCM_PIXELWISE_CLONES void PixelwiseMlp(
         std::memcpy(yi + o * pad + p0, &cur[o], sizeof(V8));
     }
   }
+}
+
+// ---- The LSTMs without autograd (inference): predictor/lstm_kernel.h. ----
+const float* FloatsOrNull(const torch::Tensor& t) {
+  return t.defined() ? t.data_ptr<float>() : nullptr;
+}
+
+// Whether the generator runs its LSTMs through LstmKernel: under
+// c10::InferenceMode (serving, evaluation, validation), not under a plain
+// NoGradGuard. Training's no-gradient pass (the fakes of the discriminator
+// step) keeps LibTorch's modules: a GAN's training amplifies float-level
+// differences, and with the kernel there a 2-rank run ended 0.016 from the
+// one-process run after 20 steps instead of 3e-5
+// (DistributedTrainTest.TwoRanksMatchOneProcessWithinTheTolerance; one
+// process with and without the kernel differs as much: training is that
+// sensitive, not the kernel wrong).
+bool UseInferenceKernels() { return c10::InferenceMode::is_enabled(); }
+
+// The kernel for an LSTM layer's weights (LibTorch layouts), or nullopt
+// outside inference or when the kernel does not take the layer (size,
+// dtype).
+std::optional<LstmKernel> InferenceKernel(const torch::Tensor& w_ih,
+                                          const torch::Tensor& w_hh,
+                                          const torch::Tensor& b_ih,
+                                          const torch::Tensor& b_hh) {
+  if (!UseInferenceKernels() || !w_ih.defined() || !w_hh.defined() ||
+      w_ih.scalar_type() != torch::kFloat || !w_ih.device().is_cpu() ||
+      !LstmKernel::Supports(w_hh.size(1))) {
+    return std::nullopt;
+  }
+  const torch::Tensor wi = w_ih.contiguous();
+  const torch::Tensor wh = w_hh.contiguous();
+  const torch::Tensor bi = b_ih.defined() ? b_ih.contiguous() : b_ih;
+  const torch::Tensor bh = b_hh.defined() ? b_hh.contiguous() : b_hh;
+  return LstmKernel(wi.data_ptr<float>(), wh.data_ptr<float>(),
+                    FloatsOrNull(bi), FloatsOrNull(bh), wi.size(1), wh.size(1));
+}
+
+// The kernel of a one-layer, one-direction nn::LSTM without projections.
+std::optional<LstmKernel> InferenceKernel(const nn::LSTM& lstm) {
+  const nn::LSTMOptions& o = lstm->options;
+  if (o.num_layers() != 1 || o.bidirectional() || o.proj_size() != 0 ||
+      o.batch_first()) {
+    return std::nullopt;
+  }
+  const auto params = lstm->named_parameters(/*recurse=*/false);
+  const auto get = [&](const char* name) {
+    const torch::Tensor* t = params.find(name);
+    return t != nullptr ? *t : torch::Tensor();
+  };
+  return InferenceKernel(get("weight_ih_l0"), get("weight_hh_l0"),
+                         get("bias_ih_l0"), get("bias_hh_l0"));
+}
+
+// Final hidden state [B, H] of the kernel's LSTM over x [T, B, I] (float)
+// from the zero state: what nn::LSTM's h_n gives for one layer.
+torch::Tensor LastHidden(const LstmKernel& kernel, const torch::Tensor& x) {
+  const int64_t in = kernel.in();
+  TORCH_CHECK(x.dim() == 3 && x.size(2) == in, "LSTM input has ", x.size(-1),
+              " features, the layer ", in);
+  const int64_t rows = x.size(1);
+  torch::Tensor xh = torch::zeros({rows, in + kernel.hidden()}, torch::kFloat);
+  torch::Tensor c = torch::zeros({rows, kernel.hidden()}, torch::kFloat);
+  const torch::Tensor xc = x.to(torch::kFloat).contiguous();
+  const float* px = xc.data_ptr<float>();
+  float* pxh = xh.data_ptr<float>();
+  for (int64_t t = 0; t < x.size(0); ++t) {
+    for (int64_t r = 0; r < rows; ++r) {
+      std::memcpy(pxh + r * xh.size(1), px + (t * rows + r) * in,
+                  sizeof(float) * static_cast<size_t>(in));
+    }
+    kernel.Step(pxh, xh.size(1), rows, c.data_ptr<float>());
+  }
+  return xh.narrow(1, in, kernel.hidden()).contiguous();
 }
 
 }  // namespace
@@ -445,8 +522,11 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   }
   // Final hidden state [1, B, H] -> [B, H] with select (never squeeze: B may be
   // 1).
+  const std::optional<LstmKernel> enc_kernel = InferenceKernel(encoder_);
   const torch::Tensor h_enc =
-      std::get<0>(std::get<1>(encoder_->forward(enc_in))).select(0, 0);
+      enc_kernel
+          ? LastHidden(*enc_kernel, enc_in)
+          : std::get<0>(std::get<1>(encoder_->forward(enc_in))).select(0, 0);
   torch::Tensor ctx_in = h_enc;
   if (c.use_pooling) {
     ctx_in = torch::cat(
@@ -493,6 +573,24 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
     position = per_sample(batch.obs_abs.select(0, o - 1));  // [K B, 2] pixels
     scene = k == 1 ? batch.scene : batch.scene.repeat({k});
   }
+  if (!read_map && UseInferenceKernels()) {
+    // The decoder's input is dec_embedding(step), so its input weights fold
+    // into one [4 H, 2] layer: W_ih (W_e s + b_e) + b_ih.
+    const torch::Tensor w_ih = decoder_->weight_ih;
+    const torch::Tensor b_e = dec_embedding_->bias.defined()
+                                  ? dec_embedding_->bias
+                                  : torch::zeros({w_ih.size(1)});
+    torch::Tensor b_ih = torch::mv(w_ih, b_e);
+    if (decoder_->bias_ih.defined()) b_ih = b_ih + decoder_->bias_ih;
+    if (const std::optional<LstmKernel> kernel =
+            InferenceKernel(torch::mm(w_ih, dec_embedding_->weight),
+                            decoder_->weight_hh, b_ih, decoder_->bias_hh)) {
+      return DecodeNoGrad(*kernel, h, step)
+          .mul_(out_scale.unsqueeze(0))
+          .view({c.pred_len, k, b, 2})
+          .permute({1, 0, 2, 3});
+    }
+  }
   auto decoder_input = [&](const torch::Tensor& s) {
     if (!read_map) return dec_embedding_(s);
     return torch::cat(
@@ -513,6 +611,52 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   return (torch::stack(out) * out_scale.unsqueeze(0))
       .view({c.pred_len, k, b, 2})
       .permute({1, 0, 2, 3});
+}
+
+torch::Tensor TrajectoryGeneratorImpl::DecodeNoGrad(
+    const LstmKernel& kernel, const torch::Tensor& h0,
+    const torch::Tensor& step0) {
+  const ModelConfig& c = config_;
+  const int64_t rows = h0.size(0);
+  const int64_t hidden = kernel.hidden();
+  TORCH_CHECK(kernel.in() == 2 && h0.size(1) == hidden &&
+                  step0.size(0) == rows && step0.size(1) == 2,
+              "TrajectoryGenerator: decoder state does not match its rows");
+  // State [rows, 2 + H]: the last displacement (the folded layer's input),
+  // then h.
+  const int64_t width = 2 + hidden;
+  torch::Tensor xh = torch::empty({rows, width}, torch::kFloat);
+  xh.narrow(1, 0, 2).copy_(step0);
+  xh.narrow(1, 2, hidden).copy_(h0);
+  torch::Tensor cell = torch::zeros({rows, hidden}, torch::kFloat);
+  float* pc = cell.data_ptr<float>();
+  torch::Tensor pred = torch::empty({c.pred_len, rows, 2}, torch::kFloat);
+  const torch::Tensor w_pos = hidden2pos_->weight.contiguous();  // [2, H]
+  const torch::Tensor b_pos = hidden2pos_->bias.defined()
+                                  ? hidden2pos_->bias.contiguous()
+                                  : torch::zeros({2});
+  TORCH_CHECK(w_pos.size(0) == 2 && w_pos.size(1) == hidden,
+              "TrajectoryGenerator: hidden2pos does not match the decoder");
+  const float* wp = w_pos.data_ptr<float>();
+  const float* bp = b_pos.data_ptr<float>();
+  float* state = xh.data_ptr<float>();
+  for (int t = 0; t < c.pred_len; ++t) {
+    kernel.Step(state, width, rows, pc);
+    // step = [step +] hidden2pos(h), written back as the next input.
+    float* out = pred.data_ptr<float>() + static_cast<int64_t>(t) * rows * 2;
+    for (int64_t r = 0; r < rows; ++r) {
+      float* row = state + r * width;
+      const float* hr = row + 2;
+      for (int64_t d = 0; d < 2; ++d) {
+        float v = 0.0f;
+        for (int64_t j = 0; j < hidden; ++j) v += wp[d * hidden + j] * hr[j];
+        v += bp[d];
+        row[d] = c.residual_decoder ? row[d] + v : v;
+        out[2 * r + d] = row[d];
+      }
+    }
+  }
+  return pred;
 }
 
 // ---------------------------------------------------------------------------

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "predictor/context_maps.h"
+#include "predictor/lstm_kernel.h"
 #include "predictor/model_config.h"
 
 namespace dcm::predictor {
@@ -157,6 +158,13 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
   torch::Tensor EmbedMap(const ContextMapsImpl& maps,
                          const torch::Tensor& scene,
                          const torch::Tensor& centres);
+
+  // The decoder without autograd and without map reads: P steps of the LSTM
+  // cell with dec_embedding folded into its input layer (the kernel holds
+  // both) and hidden2pos, from state h0 [R, H] and the last displacement
+  // step0 [R, 2] (normalised). Returns [P, R, 2] normalised.
+  torch::Tensor DecodeNoGrad(const LstmKernel& kernel, const torch::Tensor& h0,
+                             const torch::Tensor& step0);
 
   ModelConfig config_;
   torch::nn::Linear enc_embedding_{nullptr};

@@ -294,10 +294,6 @@ class PredictTest(ServerTestCase):
         self.assertRefused(lambda: ENV.client.predict("flat", walk(), units="meters"),
                            C.FAILED_PRECONDITION, "units")
 
-    def test_deadline_exceeded(self):
-        self.assertRefused(lambda: ENV.client.predict("synth", walk(), timeout=1e-6),
-                           C.DEADLINE_EXCEEDED)
-
     def test_arguments_that_cannot_be_sent_raise_before_any_call(self):
         unreachable = Client("127.0.0.1:1", retries=0)
         for call, error in [
@@ -615,6 +611,9 @@ class TlsFallbackQueueTest(ServerTestCase):
             "elsewhere", png(scene_image(48, 64)), scale=5.0), C.FAILED_PRECONDITION)
 
     def test_full_queue_is_resource_exhausted_and_expired_windows_are_dropped(self):
+        # Also the client's DEADLINE_EXCEEDED: here the answer cannot beat the
+        # deadline (a 2 s batching wait), where a 1 us deadline on a fast
+        # server raced gRPC's millisecond timers and sometimes got the answer.
         before = self.dropped()
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             # One agent waits up to the 2 s delay for a batch of 4 and holds
