@@ -79,6 +79,13 @@ add_test(NAME publish_soak.short
 set_tests_properties(publish_soak.short PROPERTIES
   TIMEOUT 300 FIXTURES_REQUIRED dcm_client_package LABELS soak)
 
+# scripts/serve-windows (issue #16): its table of the serving targets over
+# windows, on hand-made dcm-bench serve files.
+add_test(NAME scripts.ServeWindowsTest
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/serve_windows_test.py
+          ${PROJECT_SOURCE_DIR})
+set_tests_properties(scripts.ServeWindowsTest PROPERTIES TIMEOUT 60)
+
 # deploy/grafana (issue #18): the dashboard's JSON, its PromQL against a live
 # server's /metrics and promtool, the compose provisioning.
 add_test(NAME deploy.GrafanaTest
