@@ -63,4 +63,27 @@ absl::StatusOr<std::vector<int>> SelectOnGround(
   return kept;
 }
 
+absl::StatusOr<std::vector<std::vector<Trajectory>>> SelectEachAgentOnGround(
+    const GroundImage& ground, std::vector<std::vector<Trajectory>> samples,
+    int k, bool keep_first) {
+  const size_t draws = samples.size();
+  const size_t agents = draws == 0 ? 0 : samples[0].size();
+  for (const auto& s : samples) {
+    if (s.size() != agents) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("candidates of ", s.size(), " and ", agents, " agents"));
+    }
+  }
+  std::vector<std::vector<Trajectory>> kept(k > 0 ? k : 0);
+  std::vector<Trajectory> candidates(draws);
+  for (size_t b = 0; b < agents; ++b) {
+    for (size_t m = 0; m < draws; ++m) candidates[m] = std::move(samples[m][b]);
+    ASSIGN_OR_RETURN(const std::vector<int> order,
+                     SelectOnGround(ground, candidates, k, keep_first));
+    for (int i = 0; i < k; ++i)
+      kept[i].push_back(std::move(candidates[order[i]]));
+  }
+  return kept;
+}
+
 }  // namespace dcm::predictor

@@ -43,6 +43,14 @@ absl::StatusOr<std::vector<int>> SelectOnGround(
     const GroundImage& ground, absl::Span<const Trajectory> candidates,
     int k, bool keep_first);
 
+// SelectOnGround for every agent of one window: samples[m][b] is candidate m
+// of agent b (sample-major, as the generator returns them; every agent has
+// the same number of candidates). Returns kept[i][b], the i-th sample
+// SelectOnGround keeps for agent b. Errors as SelectOnGround.
+absl::StatusOr<std::vector<std::vector<Trajectory>>> SelectEachAgentOnGround(
+    const GroundImage& ground, std::vector<std::vector<Trajectory>> samples,
+    int k, bool keep_first);
+
 }  // namespace dcm::predictor
 
 #endif  // DCM_PREDICTOR_SAMPLE_SELECTION_H_

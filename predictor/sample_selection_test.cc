@@ -91,5 +91,29 @@ TEST(SelectOnGroundTest, RejectsABadK) {
       absl::StatusCode::kInvalidArgument);
 }
 
+// Two agents, sample-major: agent 0's candidates are Candidates(), agent 1's
+// the same in reverse order.
+TEST(SelectEachAgentOnGroundTest, SelectsEveryAgentApart) {
+  const std::vector<Trajectory> a = Candidates();
+  const std::vector<Trajectory> b(a.rbegin(), a.rend());
+  std::vector<std::vector<Trajectory>> samples;
+  for (size_t m = 0; m < a.size(); ++m) samples.push_back({a[m], b[m]});
+  const auto kept = SelectEachAgentOnGround(RightColumnOff(), samples, 2,
+                                            /*keep_first=*/false);
+  ASSERT_TRUE(kept.ok()) << kept.status();
+  ASSERT_EQ(kept->size(), 2u);
+  // Agent 0 keeps candidates 0 and 3; agent 1 (reversed) its 2 and 5,
+  // which are a[3] and a[0].
+  EXPECT_EQ((*kept)[0][0], a[0]);
+  EXPECT_EQ((*kept)[1][0], a[3]);
+  EXPECT_EQ((*kept)[0][1], a[3]);
+  EXPECT_EQ((*kept)[1][1], a[0]);
+  samples[1].pop_back();
+  EXPECT_EQ(SelectEachAgentOnGround(RightColumnOff(), samples, 2, false)
+                .status()
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 }  // namespace
 }  // namespace dcm::predictor

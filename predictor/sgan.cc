@@ -155,20 +155,22 @@ std::optional<LstmKernel> InferenceKernel(const torch::Tensor& w_ih,
                     FloatsOrNull(bi), FloatsOrNull(bh), wi.size(1), wh.size(1));
 }
 
-// The kernel of a one-layer, one-direction nn::LSTM without projections.
-std::optional<LstmKernel> InferenceKernel(const nn::LSTM& lstm) {
+// w_ih, w_hh, b_ih, b_hh of a one-layer, one-direction nn::LSTM without
+// projections; empty for any other LSTM.
+std::vector<torch::Tensor> LayerWeights(const nn::LSTM& lstm) {
   const nn::LSTMOptions& o = lstm->options;
   if (o.num_layers() != 1 || o.bidirectional() || o.proj_size() != 0 ||
       o.batch_first()) {
-    return std::nullopt;
+    return {};
   }
   const auto params = lstm->named_parameters(/*recurse=*/false);
-  const auto get = [&](const char* name) {
+  std::vector<torch::Tensor> weights;
+  for (const char* name :
+       {"weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0"}) {
     const torch::Tensor* t = params.find(name);
-    return t != nullptr ? *t : torch::Tensor();
-  };
-  return InferenceKernel(get("weight_ih_l0"), get("weight_hh_l0"),
-                         get("bias_ih_l0"), get("bias_hh_l0"));
+    weights.push_back(t != nullptr ? *t : torch::Tensor());
+  }
+  return weights;
 }
 
 // Final hidden state [B, H] of the kernel's LSTM over x [T, B, I] (float)
@@ -522,10 +524,11 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   }
   // Final hidden state [1, B, H] -> [B, H] with select (never squeeze: B may be
   // 1).
-  const std::optional<LstmKernel> enc_kernel = InferenceKernel(encoder_);
+  const std::shared_ptr<const InferenceKernels> kernels =
+      UseInferenceKernels() ? Kernels() : nullptr;
   const torch::Tensor h_enc =
-      enc_kernel
-          ? LastHidden(*enc_kernel, enc_in)
+      kernels && kernels->encoder
+          ? LastHidden(*kernels->encoder, enc_in)
           : std::get<0>(std::get<1>(encoder_->forward(enc_in))).select(0, 0);
   torch::Tensor ctx_in = h_enc;
   if (c.use_pooling) {
@@ -573,23 +576,11 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
     position = per_sample(batch.obs_abs.select(0, o - 1));  // [K B, 2] pixels
     scene = k == 1 ? batch.scene : batch.scene.repeat({k});
   }
-  if (!read_map && UseInferenceKernels()) {
-    // The decoder's input is dec_embedding(step), so its input weights fold
-    // into one [4 H, 2] layer: W_ih (W_e s + b_e) + b_ih.
-    const torch::Tensor w_ih = decoder_->weight_ih;
-    const torch::Tensor b_e = dec_embedding_->bias.defined()
-                                  ? dec_embedding_->bias
-                                  : torch::zeros({w_ih.size(1)});
-    torch::Tensor b_ih = torch::mv(w_ih, b_e);
-    if (decoder_->bias_ih.defined()) b_ih = b_ih + decoder_->bias_ih;
-    if (const std::optional<LstmKernel> kernel =
-            InferenceKernel(torch::mm(w_ih, dec_embedding_->weight),
-                            decoder_->weight_hh, b_ih, decoder_->bias_hh)) {
-      return DecodeNoGrad(*kernel, h, step)
-          .mul_(out_scale.unsqueeze(0))
-          .view({c.pred_len, k, b, 2})
-          .permute({1, 0, 2, 3});
-    }
+  if (!read_map && kernels && kernels->decoder) {
+    return DecodeNoGrad(*kernels->decoder, h, step)
+        .mul_(out_scale.unsqueeze(0))
+        .view({c.pred_len, k, b, 2})
+        .permute({1, 0, 2, 3});
   }
   auto decoder_input = [&](const torch::Tensor& s) {
     if (!read_map) return dec_embedding_(s);
@@ -611,6 +602,54 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   return (torch::stack(out) * out_scale.unsqueeze(0))
       .view({c.pred_len, k, b, 2})
       .permute({1, 0, 2, 3});
+}
+
+std::vector<torch::Tensor> TrajectoryGeneratorImpl::KernelParameters() const {
+  std::vector<torch::Tensor> params = LayerWeights(encoder_);
+  for (const torch::Tensor& t :
+       {decoder_->weight_ih, decoder_->weight_hh, decoder_->bias_ih,
+        decoder_->bias_hh, dec_embedding_->weight, dec_embedding_->bias}) {
+    params.push_back(t);
+  }
+  return params;
+}
+
+std::shared_ptr<const TrajectoryGeneratorImpl::InferenceKernels>
+TrajectoryGeneratorImpl::Kernels() {
+  // A parameter changed when its tensor, its storage or its version counter
+  // (bumped by every in-place write: loading, an optimiser step) did.
+  std::vector<std::tuple<const void*, const void*, int64_t>> key;
+  for (const torch::Tensor& t : KernelParameters()) {
+    if (t.defined()) {
+      key.emplace_back(t.unsafeGetTensorImpl(), t.data_ptr(), t._version());
+    } else {
+      key.emplace_back(nullptr, nullptr, 0);
+    }
+  }
+  std::lock_guard<std::mutex> lock(kernels_mu_);
+  if (kernels_ != nullptr && kernels_->key == key) return kernels_;
+  auto built = std::make_shared<InferenceKernels>();
+  built->key = std::move(key);
+  const std::vector<torch::Tensor> enc = LayerWeights(encoder_);
+  if (!enc.empty())
+    built->encoder = InferenceKernel(enc[0], enc[1], enc[2], enc[3]);
+  // Without map reads the decoder's input is dec_embedding(step), so its
+  // input weights fold into one [4 H, 2] layer: W_ih (W_e s + b_e) + b_ih.
+  if (config_.use_maps && config_.decoder_map_read) {
+    kernels_ = std::move(built);
+    return kernels_;
+  }
+  const torch::Tensor w_ih = decoder_->weight_ih;
+  const torch::Tensor b_e = dec_embedding_->bias.defined()
+                                ? dec_embedding_->bias
+                                : torch::zeros({w_ih.size(1)});
+  torch::Tensor b_ih = torch::mv(w_ih, b_e);
+  if (decoder_->bias_ih.defined()) b_ih = b_ih + decoder_->bias_ih;
+  built->decoder =
+      InferenceKernel(torch::mm(w_ih, dec_embedding_->weight),
+                      decoder_->weight_hh, b_ih, decoder_->bias_hh);
+  kernels_ = std::move(built);
+  return kernels_;
 }
 
 torch::Tensor TrajectoryGeneratorImpl::DecodeNoGrad(

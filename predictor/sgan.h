@@ -13,6 +13,9 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
+#include <optional>
+#include <tuple>
 #include <vector>
 
 #include "predictor/context_maps.h"
@@ -166,7 +169,24 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
   torch::Tensor DecodeNoGrad(const LstmKernel& kernel, const torch::Tensor& h0,
                              const torch::Tensor& step0);
 
+  // The LstmKernels of the encoder and of the decoder (dec_embedding folded
+  // into its input layer), built from the parameters they copy; key: each
+  // parameter's (TensorImpl, data, version counter).
+  struct InferenceKernels {
+    std::vector<std::tuple<const void*, const void*, int64_t>> key;
+    std::optional<LstmKernel> encoder;
+    std::optional<LstmKernel> decoder;
+  };
+  // The parameters the kernels copy.
+  std::vector<torch::Tensor> KernelParameters() const;
+  // The kernels for the current parameters: built on first use under
+  // InferenceMode and again only after a parameter changed, so predictions
+  // do not re-copy the weights every call. Thread-safe.
+  std::shared_ptr<const InferenceKernels> Kernels();
+
   ModelConfig config_;
+  std::mutex kernels_mu_;
+  std::shared_ptr<const InferenceKernels> kernels_;  // guarded by kernels_mu_
   torch::nn::Linear enc_embedding_{nullptr};
   MapDecoderP map_decoder_{nullptr};
   torch::nn::LSTM encoder_{nullptr};

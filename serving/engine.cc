@@ -379,16 +379,9 @@ absl::StatusOr<std::vector<WindowSamples>> PredictWindows(
           }
       if (draws == k) continue;
       // Keep, per agent, the k candidates least off walkable ground.
-      WindowSamples kept(k, std::vector<std::vector<Point2>>(end - begin));
-      std::vector<predictor::Trajectory> candidates(draws);
-      for (int64_t a = 0; a < end - begin; ++a) {
-        for (int i = 0; i < draws; ++i) candidates[i] = std::move(ws[i][a]);
-        ASSIGN_OR_RETURN(const std::vector<int> order,
-                         predictor::SelectOnGround(*grounds[w], candidates, k,
-                                                   config.mode_first_sample));
-        for (int i = 0; i < k; ++i) kept[i][a] = std::move(candidates[order[i]]);
-      }
-      ws = std::move(kept);
+      ASSIGN_OR_RETURN(
+          ws, predictor::SelectEachAgentOnGround(*grounds[w], std::move(ws), k,
+                                                 config.mode_first_sample));
     }
     if (timing != nullptr)
       timing->outputs = absl::ToDoubleSeconds(absl::Now() - model_end);

@@ -861,18 +861,8 @@ class LearnedPredictor final : public WindowPredictor {
     if (!select) return samples;
     ASSIGN_OR_RETURN(const predictor::GroundImage* ground,
                      GroundOf(scene, index));
-    Samples kept(num_samples);
-    std::vector<predictor::Trajectory> candidates(draws);
-    for (size_t b = 0; b < observed.size(); ++b) {
-      for (int m = 0; m < draws; ++m) candidates[m] = std::move(samples[m][b]);
-      ASSIGN_OR_RETURN(
-          const std::vector<int> order,
-          predictor::SelectOnGround(*ground, candidates, num_samples,
-                                    config.mode_first_sample));
-      for (int k = 0; k < num_samples; ++k)
-        kept[k].push_back(std::move(candidates[order[k]]));
-    }
-    return kept;
+    return predictor::SelectEachAgentOnGround(
+        *ground, std::move(samples), num_samples, config.mode_first_sample);
   }
 
  private:
