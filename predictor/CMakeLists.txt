@@ -9,6 +9,7 @@ add_library(dcm_predictor
   constant_velocity.cc
   kalman.cc
   linear_predictor.cc
+  generator_kernel.cc
   lstm_kernel.cc
   metrics.cc
   sample_metrics.cc
@@ -16,11 +17,11 @@ add_library(dcm_predictor
   model_config.cc
 )
 add_library(dcm::predictor ALIAS dcm_predictor)
-# The LSTM kernel's helpers pass vectors by value between inlined functions:
+# The kernels' helpers pass vectors by value between inlined functions:
 # GCC's -Wpsabi note about the AVX calling convention concerns calls that
-# never happen (it fires where the clones are emitted, so the file is
-# compiled on its own, not in a unity batch).
-set_source_files_properties(lstm_kernel.cc PROPERTIES
+# never happen (it fires where the clones are emitted, so the files are
+# compiled on their own, not in a unity batch).
+set_source_files_properties(lstm_kernel.cc generator_kernel.cc PROPERTIES
   SKIP_UNITY_BUILD_INCLUSION ON COMPILE_OPTIONS -Wno-psabi)
 target_include_directories(dcm_predictor PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dcm_predictor PUBLIC
@@ -34,6 +35,7 @@ dcm_target_warnings(dcm_predictor)
 add_library(dcm_model
   context_maps.cc
   sgan.cc
+  generator_inference.cc
   map_auxiliary.cc
   losses.cc
   deep_context_model.cc
@@ -42,7 +44,7 @@ add_library(dcm::model ALIAS dcm_model)
 target_link_libraries(dcm_model PUBLIC dcm::predictor ${TORCH_LIBRARIES})
 dcm_target_warnings(dcm_model)
 dcm_torch_sources(dcm_model
-  context_maps.cc sgan.cc map_auxiliary.cc losses.cc deep_context_model.cc)
+  context_maps.cc sgan.cc generator_inference.cc map_auxiliary.cc losses.cc deep_context_model.cc)
 
 if(DCM_BUILD_TESTS)
   dcm_add_test(NAME predictor_test

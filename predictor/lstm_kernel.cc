@@ -2,42 +2,19 @@
 
 #include <cstring>
 
+#include "predictor/vector8.h"
+
 namespace dcm::predictor {
 namespace {
 
-// Eight floats per vector; GCC lowers the type to whatever the clone's target
-// has (two SSE registers by default, one AVX2 register in the avx2 clone,
-// picked at load time).
-typedef float V8 __attribute__((vector_size(32)));
-typedef int32_t V8i __attribute__((vector_size(32)));
-constexpr int64_t kLanes = 8;
+using vec::kLanes;
+using vec::Load;
+using vec::Splat;
+using vec::Store;
+using vec::V8;
+using vec::V8i;
 
-// ThreadSanitizer instruments the clones' ifunc resolver, which the dynamic
-// loader runs before TSan's runtime exists (a crash at start): a TSan build
-// keeps the default clone only.
-#if defined(__SANITIZE_THREAD__)
-#define DCM_LSTM_CLONES
-#elif defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-#define DCM_LSTM_CLONES
-#endif
-#endif
-#ifndef DCM_LSTM_CLONES
-#define DCM_LSTM_CLONES \
-  __attribute__((target_clones("arch=x86-64-v3", "default")))
-#endif
-
-__attribute__((always_inline)) inline V8 Splat(float v) { return V8{} + v; }
-
-__attribute__((always_inline)) inline V8 Load(const float* p) {
-  V8 v;
-  std::memcpy(&v, p, sizeof(V8));
-  return v;
-}
-
-__attribute__((always_inline)) inline void Store(float* p, V8 v) {
-  std::memcpy(p, &v, sizeof(V8));
-}
+#define DCM_LSTM_CLONES DCM_KERNEL_CLONES("arch=x86-64-v3", "default")
 
 // e^x, Cephes' expf: x = n ln2 + r with |r| <= ln2 / 2, e^r by a degree-6
 // polynomial, 2^n through the exponent bits. Inputs are clamped to

@@ -769,6 +769,11 @@ TEST(GeneratorTest, ForwardSamplesEqualsSeparateForwards) {
 // decoder's input layer folded into the cell); the answers are LibTorch's
 // modules' answers (autograd on) up to float rounding, for every row, both
 // decoders, and batches above and below the kernel's block of four rows.
+// Under InferenceMode the generator runs GeneratorKernel (whole pass) or,
+// with decoder map reads, the LstmKernels inside the LibTorch pass; both
+// must give the autograd path's answer on every row of the paper's table,
+// with per-window and per-agent noise, dilated patches, patch offsets and
+// patches that cross the map's border (60 x 80 maps, agents all over).
 TEST(GeneratorTest, InferencePathEqualsTheAutogradPath) {
   torch::manual_seed(21);
   struct Case {
@@ -776,37 +781,78 @@ TEST(GeneratorTest, InferencePathEqualsTheAutogradPath) {
     bool residual;
     bool decoder_map_read;
     std::vector<int64_t> windows;
+    bool per_agent_noise = false;
+    int64_t patch_stride = 1;
+    bool patch_offset = false;
+    int64_t samples = 3;
   };
   for (const Case& k :
        {Case{"sgan", true, false, {2, 3, 1}}, Case{"sgan-p", false, false, {1}},
+        Case{"sgan-p", true, false, {4, 1}, true, 1, false, 1},
         Case{"ours", true, false, {7, 5, 9}}, Case{"ours", false, false, {4}},
+        Case{"ours", true, false, {1, 6}, true, 2, true},
+        Case{"ours", false, false, {3}, false, 3, false, 1},
         Case{"ours", true, true, {3, 2}}}) {
-    const TrajectoryBatch batch = MakeBatch(k.windows, 10, 8);
+    TrajectoryBatch batch = MakeBatch(k.windows, 10, 8);
+    if (k.patch_offset) {
+      batch.patch_offset =
+          torch::randn_like(batch.obs_abs) * 4.0;  // [O, B, 2] pixels
+    }
     RowSetup setup(k.row);
     setup.config.residual_decoder = k.residual;
     setup.config.decoder_map_read = k.decoder_map_read;
+    setup.config.patch_stride = k.patch_stride;
+    if (k.per_agent_noise) setup.config.noise_mix = NoiseMix::kPerAgent;
     const ModelConfig& c = setup.config;
     TrajectoryGenerator g(c);
     RandomizeOutputLayer(g);
+    EXPECT_EQ(g->RunsWholeKernel(), !k.decoder_map_read) << k.row;
     std::vector<torch::Tensor> draws;
-    for (int i = 0; i < 3; ++i) draws.push_back(SampleNoise(c, batch));
+    for (int i = 0; i < k.samples; ++i) draws.push_back(SampleNoise(c, batch));
     const torch::Tensor z = torch::stack(draws);
     const torch::Tensor with_grad =
-        g->ForwardSamples(batch, setup.used_maps(), 3, z).detach();
+        g->ForwardSamples(batch, setup.used_maps(), k.samples, z).detach();
     torch::Tensor inference;
     {
       c10::InferenceMode guard;
-      inference = g->ForwardSamples(batch, setup.used_maps(), 3, z);
+      inference = g->ForwardSamples(batch, setup.used_maps(), k.samples, z);
     }
     ASSERT_EQ(inference.sizes(), with_grad.sizes()) << k.row;
     const double diff = (inference - with_grad).abs().max().item<double>();
     const double size = with_grad.abs().max().item<double>();
     EXPECT_LT(diff, 1e-5 * std::max(1.0, size))
         << k.row << " residual " << k.residual << " map read "
-        << k.decoder_map_read << ": max diff " << diff << " of " << size;
+        << k.decoder_map_read << " stride " << k.patch_stride << ": max diff "
+        << diff << " of " << size;
     // Not a trivially equal pair: the outputs move.
     EXPECT_GT(size, 1e-3) << k.row;
   }
+}
+
+// The kernels follow the weights: after an in-place write (what loading and
+// optimiser steps do) the inference pass gives the new weights' answer.
+TEST(GeneratorTest, InferencePathFollowsInPlaceWeightChanges) {
+  torch::manual_seed(22);
+  const TrajectoryBatch batch = MakeBatch({3, 2}, 10, 8);
+  RowSetup setup("ours");
+  TrajectoryGenerator g(setup.config);
+  RandomizeOutputLayer(g);
+  const torch::Tensor z = torch::stack({SampleNoise(setup.config, batch)});
+  const auto infer = [&] {
+    c10::InferenceMode guard;
+    return g->ForwardSamples(batch, setup.used_maps(), 1, z);
+  };
+  const torch::Tensor before = infer();
+  {
+    torch::NoGradGuard no_grad;
+    for (torch::Tensor& p : g->parameters()) p.mul_(1.1);
+  }
+  const torch::Tensor after = infer();
+  const torch::Tensor expected =
+      g->ForwardSamples(batch, setup.used_maps(), 1, z).detach();
+  EXPECT_GT((after - before).abs().max().item<double>(), 1e-3);
+  EXPECT_LT((after - expected).abs().max().item<double>(),
+            1e-5 * std::max(1.0, expected.abs().max().item<double>()));
 }
 
 // The variety loss trains on the best of the k samples only: on a one-window

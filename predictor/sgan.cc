@@ -7,9 +7,14 @@
 #include <utility>
 
 #include "predictor/lstm_kernel.h"
+#include "predictor/sgan_internal.h"
 
 namespace dcm::predictor {
 namespace {
+
+using internal::CopyLinear;
+using internal::LastHidden;
+using internal::UseInferenceKernels;
 
 namespace nn = torch::nn;
 
@@ -47,152 +52,6 @@ torch::Tensor WindowOfAgent(const torch::Tensor& seq_start_end) {
 // [1, B, 1] view of scale for broadcasting over [T, B, 2].
 torch::Tensor ScaleView(const torch::Tensor& scale) {
   return scale.to(torch::kFloat).view({1, -1, 1});
-}
-
-// ---- MapDecoder_P's pixelwise layers without autograd (inference). ----
-// Eight pixels per vector; GCC lowers the vector type to whatever the clone's
-// target has (two SSE registers by default, one AVX2 register in the avx2
-// clone, picked at load time).
-typedef float V8 __attribute__((vector_size(32)));
-constexpr int64_t kLanes = 8;
-// Widest pixelwise layer the fused kernel takes (the paper's is 10).
-constexpr int64_t kMaxPixelChannels = 64;
-
-struct PixelLayer {
-  const float* weight;  // [out, in] row-major
-  const float* bias;    // [out]
-  int64_t in = 0;
-  int64_t out = 0;
-};
-
-// x: n patches of [f][pixels] floats (patch stride f * pixels); y: n patches
-// of [c_out][pad] floats, pad = pixels rounded up to kLanes (the tail lanes
-// are computed from zero inputs: finite values the caller's weights ignore).
-// Every layer is ReLU(W v + b) per pixel, summed as BLAS does for addmm
-// (products in order, then the bias).
-// ThreadSanitizer instruments the clones' ifunc resolver, which the dynamic
-// loader runs before TSan's runtime exists (a crash at start): a TSan build
-// keeps the default clone only.
-#if defined(__SANITIZE_THREAD__)
-#define DCM_PIXELWISE_CLONES
-#elif defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-#define DCM_PIXELWISE_CLONES
-#endif
-#endif
-#ifndef DCM_PIXELWISE_CLONES
-#define DCM_PIXELWISE_CLONES __attribute__((target_clones("avx2", "default")))
-#endif
-DCM_PIXELWISE_CLONES void PixelwiseMlp(
-    const float* x, int64_t n, int64_t f, int64_t pixels, int64_t pad,
-    const std::vector<PixelLayer>& layers, int64_t max_channels, float* y) {
-  (void)max_channels;  // <= kMaxPixelChannels (checked by the caller)
-  V8 a[kMaxPixelChannels];
-  V8 b[kMaxPixelChannels];
-  const V8 zero = {};
-  const int64_t c_out = layers.back().out;
-  for (int64_t i = 0; i < n; ++i) {
-    const float* xi = x + i * f * pixels;
-    float* yi = y + i * c_out * pad;
-    for (int64_t p0 = 0; p0 < pad; p0 += kLanes) {
-      const int64_t lanes = std::min<int64_t>(kLanes, pixels - p0);
-      for (int64_t c = 0; c < f; ++c) {
-        a[c] = zero;
-        if (lanes > 0)
-          std::memcpy(&a[c], xi + c * pixels + p0, sizeof(float) * lanes);
-      }
-      V8* cur = a;
-      V8* nxt = b;
-      for (const PixelLayer& l : layers) {
-        for (int64_t o = 0; o < l.out; ++o) {
-          const float* w = l.weight + o * l.in;
-          V8 acc = cur[0] * w[0];
-          for (int64_t c = 1; c < l.in; ++c) acc += cur[c] * w[c];
-          acc += l.bias[o];
-          nxt[o] = acc > zero ? acc : zero;
-        }
-        std::swap(cur, nxt);
-      }
-      for (int64_t o = 0; o < c_out; ++o)
-        std::memcpy(yi + o * pad + p0, &cur[o], sizeof(V8));
-    }
-  }
-}
-
-// ---- The LSTMs without autograd (inference): predictor/lstm_kernel.h. ----
-const float* FloatsOrNull(const torch::Tensor& t) {
-  return t.defined() ? t.data_ptr<float>() : nullptr;
-}
-
-// Whether the generator runs its LSTMs through LstmKernel: under
-// c10::InferenceMode (serving, evaluation, validation), not under a plain
-// NoGradGuard. Training's no-gradient pass (the fakes of the discriminator
-// step) keeps LibTorch's modules: a GAN's training amplifies float-level
-// differences, and with the kernel there a 2-rank run ended 0.016 from the
-// one-process run after 20 steps instead of 3e-5
-// (DistributedTrainTest.TwoRanksMatchOneProcessWithinTheTolerance; one
-// process with and without the kernel differs as much: training is that
-// sensitive, not the kernel wrong).
-bool UseInferenceKernels() { return c10::InferenceMode::is_enabled(); }
-
-// The kernel for an LSTM layer's weights (LibTorch layouts), or nullopt
-// outside inference or when the kernel does not take the layer (size,
-// dtype).
-std::optional<LstmKernel> InferenceKernel(const torch::Tensor& w_ih,
-                                          const torch::Tensor& w_hh,
-                                          const torch::Tensor& b_ih,
-                                          const torch::Tensor& b_hh) {
-  if (!UseInferenceKernels() || !w_ih.defined() || !w_hh.defined() ||
-      w_ih.scalar_type() != torch::kFloat || !w_ih.device().is_cpu() ||
-      !LstmKernel::Supports(w_hh.size(1))) {
-    return std::nullopt;
-  }
-  const torch::Tensor wi = w_ih.contiguous();
-  const torch::Tensor wh = w_hh.contiguous();
-  const torch::Tensor bi = b_ih.defined() ? b_ih.contiguous() : b_ih;
-  const torch::Tensor bh = b_hh.defined() ? b_hh.contiguous() : b_hh;
-  return LstmKernel(wi.data_ptr<float>(), wh.data_ptr<float>(),
-                    FloatsOrNull(bi), FloatsOrNull(bh), wi.size(1), wh.size(1));
-}
-
-// w_ih, w_hh, b_ih, b_hh of a one-layer, one-direction nn::LSTM without
-// projections; empty for any other LSTM.
-std::vector<torch::Tensor> LayerWeights(const nn::LSTM& lstm) {
-  const nn::LSTMOptions& o = lstm->options;
-  if (o.num_layers() != 1 || o.bidirectional() || o.proj_size() != 0 ||
-      o.batch_first()) {
-    return {};
-  }
-  const auto params = lstm->named_parameters(/*recurse=*/false);
-  std::vector<torch::Tensor> weights;
-  for (const char* name :
-       {"weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0"}) {
-    const torch::Tensor* t = params.find(name);
-    weights.push_back(t != nullptr ? *t : torch::Tensor());
-  }
-  return weights;
-}
-
-// Final hidden state [B, H] of the kernel's LSTM over x [T, B, I] (float)
-// from the zero state: what nn::LSTM's h_n gives for one layer.
-torch::Tensor LastHidden(const LstmKernel& kernel, const torch::Tensor& x) {
-  const int64_t in = kernel.in();
-  TORCH_CHECK(x.dim() == 3 && x.size(2) == in, "LSTM input has ", x.size(-1),
-              " features, the layer ", in);
-  const int64_t rows = x.size(1);
-  torch::Tensor xh = torch::zeros({rows, in + kernel.hidden()}, torch::kFloat);
-  torch::Tensor c = torch::zeros({rows, kernel.hidden()}, torch::kFloat);
-  const torch::Tensor xc = x.to(torch::kFloat).contiguous();
-  const float* px = xc.data_ptr<float>();
-  float* pxh = xh.data_ptr<float>();
-  for (int64_t t = 0; t < x.size(0); ++t) {
-    for (int64_t r = 0; r < rows; ++r) {
-      std::memcpy(pxh + r * xh.size(1), px + (t * rows + r) * in,
-                  sizeof(float) * static_cast<size_t>(in));
-    }
-    kernel.Step(pxh, xh.size(1), rows, c.data_ptr<float>());
-  }
-  return xh.narrow(1, in, kernel.hidden()).contiguous();
 }
 
 }  // namespace
@@ -276,20 +135,8 @@ torch::Tensor MapDecoderPImpl::ForwardNoGrad(const torch::Tensor& patches) {
   const int64_t n = patches.size(0);
   const int64_t f = options_.map_features;
   const int64_t pixels = options_.patch_size * options_.patch_size;
-  const int64_t pad = (pixels + kLanes - 1) / kLanes * kLanes;
-  std::vector<PixelLayer> layers;
-  std::vector<torch::Tensor> keep;  // contiguous weights alive for the call
-  int64_t max_channels = f;
-  for (const auto& m : convs_->modules(/*include_self=*/false)) {
-    if (auto* linear = m->as<nn::Linear>()) {
-      keep.push_back(linear->weight.contiguous());
-      keep.push_back(linear->bias.contiguous());
-      layers.push_back({keep[keep.size() - 2].data_ptr<float>(),
-                        keep.back().data_ptr<float>(), linear->weight.size(1),
-                        linear->weight.size(0)});
-      max_channels = std::max(max_channels, layers.back().out);
-    }
-  }
+  const int64_t pad = PixelPad(pixels);
+  const std::vector<LinearWeights> layers = PixelLayers();
   const int64_t c_out = layers.back().out;
   const int64_t e = options_.embedding_dim;
   // out_ reads [pixel][channel]; the kernel writes [channel][pad]: permute
@@ -309,13 +156,24 @@ torch::Tensor MapDecoderPImpl::ForwardNoGrad(const torch::Tensor& patches) {
   for (int64_t n0 = 0; n0 < n; n0 += kChunk) {
     const int64_t m = std::min(kChunk, n - n0);
     torch::Tensor fm = features.narrow(0, 0, m);
-    PixelwiseMlp(x.data_ptr<float>() + n0 * f * pixels, m, f, pixels, pad,
-                 layers, max_channels, fm.data_ptr<float>());
+    PixelwiseMlp(x.data_ptr<float>() + n0 * f * pixels, m, f, pixels, layers,
+                 fm.data_ptr<float>());
     torch::Tensor rows = result.narrow(0, n0, m);
     torch::addmm_out(rows, out_->bias, fm, w);
   }
   return result;
 }
+
+std::vector<LinearWeights> MapDecoderPImpl::PixelLayers() const {
+  std::vector<LinearWeights> layers;
+  for (const auto& m : convs_->modules(/*include_self=*/false)) {
+    if (auto* linear = m->as<nn::Linear>())
+      layers.push_back(CopyLinear(*linear));
+  }
+  return layers;
+}
+
+LinearWeights MapDecoderPImpl::OutLayer() const { return CopyLinear(*out_); }
 
 // ---------------------------------------------------------------------------
 PoolHiddenNetImpl::PoolHiddenNetImpl(PoolHiddenNetOptions options)
@@ -381,6 +239,16 @@ torch::Tensor PoolHiddenNetImpl::forward(const torch::Tensor& hidden,
   return torch::zeros({b, p}, feat.options())
       .scatter_reduce(0, i_idx.unsqueeze(1).expand({-1, p}), feat, "amax",
                       /*include_self=*/false);
+}
+
+LinearWeights PoolHiddenNetImpl::EmbeddingLayer() const {
+  return CopyLinear(*spatial_embedding_);
+}
+LinearWeights PoolHiddenNetImpl::FirstLayer() const {
+  return CopyLinear(*first_);
+}
+LinearWeights PoolHiddenNetImpl::SecondLayer() const {
+  return CopyLinear(*second_);
 }
 
 torch::Tensor PoolHiddenNetImpl::PoolNoGrad(const torch::Tensor& hc,
@@ -470,6 +338,7 @@ TrajectoryGeneratorImpl::TrajectoryGeneratorImpl(const ModelConfig& config)
     hidden2pos_->weight.zero_();
     hidden2pos_->bias.zero_();
   }
+  kernel_params_ = parameters(/*recurse=*/true);
 }
 
 torch::Tensor TrajectoryGeneratorImpl::EmbedMap(const ContextMapsImpl& maps,
@@ -508,6 +377,26 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   TORCH_CHECK(o == c.obs_len, "TrajectoryGenerator: obs_rel has ", o,
               " steps, config obs_len ", c.obs_len);
   TORCH_CHECK(k >= 1, "TrajectoryGenerator: num_samples must be >= 1");
+  if (c.noise_dim > 0) {
+    const int64_t rows =
+        c.noise_mix == NoiseMix::kGlobal ? batch.num_windows() : b;
+    if (!noise.defined()) {
+      std::vector<torch::Tensor> draws;
+      for (int64_t i = 0; i < k; ++i) draws.push_back(SampleNoise(c, batch));
+      noise = torch::stack(draws);
+    }
+    TORCH_CHECK(noise.dim() == 3 && noise.size(0) == k &&
+                    noise.size(1) == rows && noise.size(2) == c.noise_dim,
+                "TrajectoryGenerator: noise must be [", k, ", ", rows, ", ",
+                c.noise_dim, "]");
+  }
+  const std::shared_ptr<const InferenceKernels> kernels =
+      UseInferenceKernels() ? Kernels() : nullptr;
+  if (kernels && kernels->whole) {
+    std::optional<torch::Tensor> out =
+        ForwardWhole(*kernels->whole, batch, maps, k, noise);
+    if (out) return *std::move(out);
+  }
   const torch::Tensor scale = ScaleView(batch.scale);  // [1, B, 1]
   const torch::Tensor rel = batch.obs_rel / scale;     // [O, B, 2]
   torch::Tensor enc_in = enc_embedding_(rel);          // [O, B, E]
@@ -524,8 +413,6 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   }
   // Final hidden state [1, B, H] -> [B, H] with select (never squeeze: B may be
   // 1).
-  const std::shared_ptr<const InferenceKernels> kernels =
-      UseInferenceKernels() ? Kernels() : nullptr;
   const torch::Tensor h_enc =
       kernels && kernels->encoder
           ? LastHidden(*kernels->encoder, enc_in)
@@ -547,17 +434,6 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   };
   torch::Tensor h = per_sample(ctx);
   if (c.noise_dim > 0) {
-    const int64_t rows =
-        c.noise_mix == NoiseMix::kGlobal ? batch.num_windows() : b;
-    if (!noise.defined()) {
-      std::vector<torch::Tensor> draws;
-      for (int64_t i = 0; i < k; ++i) draws.push_back(SampleNoise(c, batch));
-      noise = torch::stack(draws);
-    }
-    TORCH_CHECK(noise.dim() == 3 && noise.size(0) == k &&
-                    noise.size(1) == rows && noise.size(2) == c.noise_dim,
-                "TrajectoryGenerator: noise must be [", k, ", ", rows, ", ",
-                c.noise_dim, "]");
     torch::Tensor z = noise.to(torch::kFloat);
     if (c.noise_mix == NoiseMix::kGlobal)
       z = z.index_select(1, WindowOfAgent(batch.seq_start_end));
@@ -602,100 +478,6 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
   return (torch::stack(out) * out_scale.unsqueeze(0))
       .view({c.pred_len, k, b, 2})
       .permute({1, 0, 2, 3});
-}
-
-std::vector<torch::Tensor> TrajectoryGeneratorImpl::KernelParameters() const {
-  std::vector<torch::Tensor> params = LayerWeights(encoder_);
-  for (const torch::Tensor& t :
-       {decoder_->weight_ih, decoder_->weight_hh, decoder_->bias_ih,
-        decoder_->bias_hh, dec_embedding_->weight, dec_embedding_->bias}) {
-    params.push_back(t);
-  }
-  return params;
-}
-
-std::shared_ptr<const TrajectoryGeneratorImpl::InferenceKernels>
-TrajectoryGeneratorImpl::Kernels() {
-  // A parameter changed when its tensor, its storage or its version counter
-  // (bumped by every in-place write: loading, an optimiser step) did.
-  std::vector<std::tuple<const void*, const void*, int64_t>> key;
-  for (const torch::Tensor& t : KernelParameters()) {
-    if (t.defined()) {
-      key.emplace_back(t.unsafeGetTensorImpl(), t.data_ptr(), t._version());
-    } else {
-      key.emplace_back(nullptr, nullptr, 0);
-    }
-  }
-  std::lock_guard<std::mutex> lock(kernels_mu_);
-  if (kernels_ != nullptr && kernels_->key == key) return kernels_;
-  auto built = std::make_shared<InferenceKernels>();
-  built->key = std::move(key);
-  const std::vector<torch::Tensor> enc = LayerWeights(encoder_);
-  if (!enc.empty())
-    built->encoder = InferenceKernel(enc[0], enc[1], enc[2], enc[3]);
-  // Without map reads the decoder's input is dec_embedding(step), so its
-  // input weights fold into one [4 H, 2] layer: W_ih (W_e s + b_e) + b_ih.
-  if (config_.use_maps && config_.decoder_map_read) {
-    kernels_ = std::move(built);
-    return kernels_;
-  }
-  const torch::Tensor w_ih = decoder_->weight_ih;
-  const torch::Tensor b_e = dec_embedding_->bias.defined()
-                                ? dec_embedding_->bias
-                                : torch::zeros({w_ih.size(1)});
-  torch::Tensor b_ih = torch::mv(w_ih, b_e);
-  if (decoder_->bias_ih.defined()) b_ih = b_ih + decoder_->bias_ih;
-  built->decoder =
-      InferenceKernel(torch::mm(w_ih, dec_embedding_->weight),
-                      decoder_->weight_hh, b_ih, decoder_->bias_hh);
-  kernels_ = std::move(built);
-  return kernels_;
-}
-
-torch::Tensor TrajectoryGeneratorImpl::DecodeNoGrad(
-    const LstmKernel& kernel, const torch::Tensor& h0,
-    const torch::Tensor& step0) {
-  const ModelConfig& c = config_;
-  const int64_t rows = h0.size(0);
-  const int64_t hidden = kernel.hidden();
-  TORCH_CHECK(kernel.in() == 2 && h0.size(1) == hidden &&
-                  step0.size(0) == rows && step0.size(1) == 2,
-              "TrajectoryGenerator: decoder state does not match its rows");
-  // State [rows, 2 + H]: the last displacement (the folded layer's input),
-  // then h.
-  const int64_t width = 2 + hidden;
-  torch::Tensor xh = torch::empty({rows, width}, torch::kFloat);
-  xh.narrow(1, 0, 2).copy_(step0);
-  xh.narrow(1, 2, hidden).copy_(h0);
-  torch::Tensor cell = torch::zeros({rows, hidden}, torch::kFloat);
-  float* pc = cell.data_ptr<float>();
-  torch::Tensor pred = torch::empty({c.pred_len, rows, 2}, torch::kFloat);
-  const torch::Tensor w_pos = hidden2pos_->weight.contiguous();  // [2, H]
-  const torch::Tensor b_pos = hidden2pos_->bias.defined()
-                                  ? hidden2pos_->bias.contiguous()
-                                  : torch::zeros({2});
-  TORCH_CHECK(w_pos.size(0) == 2 && w_pos.size(1) == hidden,
-              "TrajectoryGenerator: hidden2pos does not match the decoder");
-  const float* wp = w_pos.data_ptr<float>();
-  const float* bp = b_pos.data_ptr<float>();
-  float* state = xh.data_ptr<float>();
-  for (int t = 0; t < c.pred_len; ++t) {
-    kernel.Step(state, width, rows, pc);
-    // step = [step +] hidden2pos(h), written back as the next input.
-    float* out = pred.data_ptr<float>() + static_cast<int64_t>(t) * rows * 2;
-    for (int64_t r = 0; r < rows; ++r) {
-      float* row = state + r * width;
-      const float* hr = row + 2;
-      for (int64_t d = 0; d < 2; ++d) {
-        float v = 0.0f;
-        for (int64_t j = 0; j < hidden; ++j) v += wp[d * hidden + j] * hr[j];
-        v += bp[d];
-        row[d] = c.residual_decoder ? row[d] + v : v;
-        out[2 * r + d] = row[d];
-      }
-    }
-  }
-  return pred;
 }
 
 // ---------------------------------------------------------------------------

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "predictor/context_maps.h"
+#include "predictor/generator_kernel.h"
 #include "predictor/lstm_kernel.h"
 #include "predictor/model_config.h"
 
@@ -64,6 +65,12 @@ class MapDecoderPImpl : public torch::nn::Module {
   // about half the units dead at every pixel from the start.
   void ZeroPixelwiseBiases();
 
+  // Whether the pixelwise layers fit the fused kernel (<= 64 channels).
+  bool fused_pixelwise() const { return fused_pixelwise_; }
+  // The pixelwise layers and out_ as plain floats (LibTorch's layouts).
+  std::vector<LinearWeights> PixelLayers() const;
+  LinearWeights OutLayer() const;
+
  private:
   // forward() without autograd (GradMode off, float patches): the pixelwise
   // layers in one fused pass per chunk of patches (no [N, p, p, C]
@@ -104,6 +111,11 @@ class PoolHiddenNetImpl : public torch::nn::Module {
                         const torch::Tensor& positions,
                         const torch::Tensor& scale,
                         const torch::Tensor& seq_start_end);
+
+  // spatial_embedding and the MLP's two Linears as plain floats.
+  LinearWeights EmbeddingLayer() const;
+  LinearWeights FirstLayer() const;
+  LinearWeights SecondLayer() const;
 
  private:
   // The pairs after the per-agent part (GradMode off): hc [B, M], g_t
@@ -155,6 +167,11 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
 
   const ModelConfig& config() const { return config_; }
 
+  // Whether ForwardSamples under c10::InferenceMode runs as one
+  // GeneratorKernel call (every config but decoder_map_read, given widths
+  // the kernels take).
+  bool RunsWholeKernel();
+
  private:
   // MapDecoder_P(PatchSelection(M_scene[n], centres[n])) -> [N, E_m], with
   // map_predictor_grad applied to the maps' gradient.
@@ -172,19 +189,33 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
   // The LstmKernels of the encoder and of the decoder (dec_embedding folded
   // into its input layer), built from the parameters they copy; key: each
   // parameter's (TensorImpl, data, version counter).
+  // With `whole`, the entire pass runs as one GeneratorKernel call.
   struct InferenceKernels {
     std::vector<std::tuple<const void*, const void*, int64_t>> key;
     std::optional<LstmKernel> encoder;
     std::optional<LstmKernel> decoder;
+    std::optional<GeneratorKernel> whole;
   };
-  // The parameters the kernels copy.
-  std::vector<torch::Tensor> KernelParameters() const;
+  // The whole pass through kernels.whole (InferenceMode, inputs checked
+  // here); nullopt when the maps are not plain float [F, H, W] tensors.
+  std::optional<torch::Tensor> ForwardWhole(const GeneratorKernel& kernel,
+                                            const TrajectoryBatch& batch,
+                                            ContextMapsImpl* maps, int64_t k,
+                                            const torch::Tensor& noise);
+  // The GeneratorKernel's copy of the parameters, or nullopt when a part
+  // does not fit it (decoder_map_read, widths the kernels do not take).
+  std::optional<GeneratorKernel> BuildWholeKernel(
+      const std::optional<LstmKernel>& encoder,
+      const std::optional<LstmKernel>& decoder) const;
   // The kernels for the current parameters: built on first use under
   // InferenceMode and again only after a parameter changed, so predictions
   // do not re-copy the weights every call. Thread-safe.
   std::shared_ptr<const InferenceKernels> Kernels();
 
   ModelConfig config_;
+  // Every parameter, the kernels' key (taken once the constructor has
+  // registered them: loading and optimisers write them in place).
+  std::vector<torch::Tensor> kernel_params_;
   std::mutex kernels_mu_;
   std::shared_ptr<const InferenceKernels> kernels_;  // guarded by kernels_mu_
   torch::nn::Linear enc_embedding_{nullptr};
