@@ -45,8 +45,11 @@ struct ServeBenchOptions {
   double latency_rate = 50;
   double latency_agent_rate = 500;
   // Throughput phase: offered agent predictions per second (request rate =
-  // this / agents). A sweep stops at the first saturated point.
-  std::vector<double> agent_rates = {2000, 5000, 10000, 20000, 30000};
+  // this / agents). A sweep stops at the first saturated point; it goes past
+  // the 30,000/s target so that the saturation point, not the sweep's end,
+  // says what the server sustains.
+  std::vector<double> agent_rates = {2000,  5000,  10000, 20000,
+                                     30000, 40000, 50000};
   // Seconds per measured point, after warmup_s of the same load.
   double duration_s = 5;
   double warmup_s = 1;
