@@ -104,10 +104,14 @@ DCM_GENERATOR_CLONES void DenseRows(const float* wt, const float* bias,
 }
 
 // pre [n][m_pad] = relu(g0 * rel_x + g1 * rel_y + hc_j) for the n pairs
-// (i, j) of agent i: PoolHiddenNet's first layer, decomposed (sgan.h).
-DCM_GENERATOR_CLONES void PoolPre(const float* g, int64_t m_pad,
-                                  const float* hc, const float* rel_xy,
-                                  int64_t n, float* pre) {
+// (i, j) of agent i: PoolHiddenNet's first layer, decomposed (sgan.h). The
+// loops sit in an always-inline helper: clang checks the vector ABI of calls
+// made directly in a target_clones function against its default target.
+__attribute__((always_inline)) inline void PoolPreBody(const float* g,
+                                                       int64_t m_pad,
+                                                       const float* hc,
+                                                       const float* rel_xy,
+                                                       int64_t n, float* pre) {
   const V8 zero = {};
   for (int64_t j = 0; j < n; ++j) {
     const float rx = rel_xy[2 * j], ry = rel_xy[2 * j + 1];
@@ -118,6 +122,12 @@ DCM_GENERATOR_CLONES void PoolPre(const float* g, int64_t m_pad,
       Store(pj + m, a > zero ? a : zero);
     }
   }
+}
+
+DCM_GENERATOR_CLONES void PoolPre(const float* g, int64_t m_pad,
+                                  const float* hc, const float* rel_xy,
+                                  int64_t n, float* pre) {
+  PoolPreBody(g, m_pad, hc, rel_xy, n, pre);
 }
 
 float* Sized(std::vector<float>& v, int64_t n) {
