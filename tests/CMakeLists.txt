@@ -79,6 +79,21 @@ add_test(NAME publish_soak.short
 set_tests_properties(publish_soak.short PROPERTIES
   TIMEOUT 300 FIXTURES_REQUIRED dcm_client_package LABELS soak)
 
+# The torch-free inference kernels compile with clang-14, as the sanitizer
+# builds (scripts/test --asan / --tsan) need: clang checks the vector ABI of
+# calls made directly in target_clones functions, where g++ does not.
+find_program(DCM_CLANGXX clang++-14)
+if(DCM_CLANGXX)
+  foreach(_kernel lstm_kernel generator_kernel)
+    add_test(NAME build.ClangCompiles.${_kernel}
+      COMMAND ${DCM_CLANGXX} -std=gnu++17 -O1 -Wall -Wextra -Wno-sign-compare
+              -Wno-psabi -Werror -I${PROJECT_SOURCE_DIR}
+              -c ${PROJECT_SOURCE_DIR}/predictor/${_kernel}.cc
+              -o ${CMAKE_CURRENT_BINARY_DIR}/${_kernel}.clang.o)
+    set_tests_properties(build.ClangCompiles.${_kernel} PROPERTIES TIMEOUT 120)
+  endforeach()
+endif()
+
 # scripts/serve-windows (issue #16): its table of the serving targets over
 # windows, on hand-made dcm-bench serve files.
 add_test(NAME scripts.ServeWindowsTest
