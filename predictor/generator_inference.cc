@@ -152,10 +152,10 @@ TrajectoryGeneratorImpl::Kernels() {
                                 : torch::zeros({w_ih.size(1)});
   torch::Tensor b_ih = torch::mv(w_ih, b_e);
   if (decoder_->bias_ih.defined()) b_ih = b_ih + decoder_->bias_ih;
-  built->decoder =
+  built->whole = BuildWholeKernel(
+      built->encoder,
       InferenceKernel(torch::mm(w_ih, dec_embedding_->weight),
-                      decoder_->weight_hh, b_ih, decoder_->bias_hh);
-  built->whole = BuildWholeKernel(built->encoder, built->decoder);
+                      decoder_->weight_hh, b_ih, decoder_->bias_hh));
   kernels_ = std::move(built);
   return kernels_;
 }
@@ -169,8 +169,8 @@ std::optional<GeneratorKernel> TrajectoryGeneratorImpl::BuildWholeKernel(
     const std::optional<LstmKernel>& encoder,
     const std::optional<LstmKernel>& decoder) const {
   const ModelConfig& c = config_;
-  if (!encoder || !decoder || (c.use_maps && c.decoder_map_read) ||
-      (c.use_maps && !map_decoder_->fused_pixelwise()) || c.noise_dim < 0) {
+  if (!encoder || !decoder ||
+      (c.use_maps && !map_decoder_->fused_pixelwise())) {
     return std::nullopt;
   }
   GeneratorKernelWeights w;
@@ -283,52 +283,6 @@ std::optional<torch::Tensor> TrajectoryGeneratorImpl::ForwardWhole(
   torch::Tensor out = torch::empty({k, c.pred_len, b, 2}, torch::kFloat);
   kernel.Forward(in, out.data_ptr<float>());
   return out;
-}
-
-torch::Tensor TrajectoryGeneratorImpl::DecodeNoGrad(
-    const LstmKernel& kernel, const torch::Tensor& h0,
-    const torch::Tensor& step0) {
-  const ModelConfig& c = config_;
-  const int64_t rows = h0.size(0);
-  const int64_t hidden = kernel.hidden();
-  TORCH_CHECK(kernel.in() == 2 && h0.size(1) == hidden &&
-                  step0.size(0) == rows && step0.size(1) == 2,
-              "TrajectoryGenerator: decoder state does not match its rows");
-  // State [rows, 2 + H]: the last displacement (the folded layer's input),
-  // then h.
-  const int64_t width = 2 + hidden;
-  torch::Tensor xh = torch::empty({rows, width}, torch::kFloat);
-  xh.narrow(1, 0, 2).copy_(step0);
-  xh.narrow(1, 2, hidden).copy_(h0);
-  torch::Tensor cell = torch::zeros({rows, hidden}, torch::kFloat);
-  float* pc = cell.data_ptr<float>();
-  torch::Tensor pred = torch::empty({c.pred_len, rows, 2}, torch::kFloat);
-  const torch::Tensor w_pos = hidden2pos_->weight.contiguous();  // [2, H]
-  const torch::Tensor b_pos = hidden2pos_->bias.defined()
-                                  ? hidden2pos_->bias.contiguous()
-                                  : torch::zeros({2});
-  TORCH_CHECK(w_pos.size(0) == 2 && w_pos.size(1) == hidden,
-              "TrajectoryGenerator: hidden2pos does not match the decoder");
-  const float* wp = w_pos.data_ptr<float>();
-  const float* bp = b_pos.data_ptr<float>();
-  float* state = xh.data_ptr<float>();
-  for (int t = 0; t < c.pred_len; ++t) {
-    kernel.Step(state, width, rows, pc);
-    // step = [step +] hidden2pos(h), written back as the next input.
-    float* out = pred.data_ptr<float>() + static_cast<int64_t>(t) * rows * 2;
-    for (int64_t r = 0; r < rows; ++r) {
-      float* row = state + r * width;
-      const float* hr = row + 2;
-      for (int64_t d = 0; d < 2; ++d) {
-        float v = 0.0f;
-        for (int64_t j = 0; j < hidden; ++j) v += wp[d * hidden + j] * hr[j];
-        v += bp[d];
-        row[d] = c.residual_decoder ? row[d] + v : v;
-        out[2 * r + d] = row[d];
-      }
-    }
-  }
-  return pred;
 }
 
 }  // namespace dcm::predictor

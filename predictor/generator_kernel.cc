@@ -282,6 +282,13 @@ GeneratorKernel::GeneratorKernel(GeneratorKernelWeights weights)
   }
   for (const LinearWeights& l : w_.context_mlp)
     context_mlp_.push_back(MakeDense(l));
+  // The layers above live on as their transposed copies only.
+  w_.enc_embedding = {};
+  w_.map_out = {};
+  w_.pool_embedding = {};
+  w_.pool_first = {};
+  w_.pool_second = {};
+  w_.context_mlp.clear();
 }
 
 // Buffers of one thread's calls: they grow to the largest call and are kept,

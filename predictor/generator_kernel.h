@@ -134,6 +134,8 @@ class GeneratorKernel {
   void Decode(const GeneratorKernelInput& in, Scratch& s, const float* ctx,
               float* pred_rel) const;
 
+  // The sizes, flags, pixelwise layers, LSTMs and hidden2pos; the other
+  // Linears are kept only as the Dense copies below.
   GeneratorKernelWeights w_;
   Dense enc_embedding_;
   Dense map_out_;      // input index channel * pad + pixel (pad rows are 0)

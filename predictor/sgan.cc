@@ -452,12 +452,6 @@ torch::Tensor TrajectoryGeneratorImpl::ForwardSamples(
     position = per_sample(batch.obs_abs.select(0, o - 1));  // [K B, 2] pixels
     scene = k == 1 ? batch.scene : batch.scene.repeat({k});
   }
-  if (!read_map && kernels && kernels->decoder) {
-    return DecodeNoGrad(*kernels->decoder, h, step)
-        .mul_(out_scale.unsqueeze(0))
-        .view({c.pred_len, k, b, 2})
-        .permute({1, 0, 2, 3});
-  }
   auto decoder_input = [&](const torch::Tensor& s) {
     if (!read_map) return dec_embedding_(s);
     return torch::cat(

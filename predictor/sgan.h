@@ -179,21 +179,13 @@ class TrajectoryGeneratorImpl : public torch::nn::Module {
                          const torch::Tensor& scene,
                          const torch::Tensor& centres);
 
-  // The decoder without autograd and without map reads: P steps of the LSTM
-  // cell with dec_embedding folded into its input layer (the kernel holds
-  // both) and hidden2pos, from state h0 [R, H] and the last displacement
-  // step0 [R, 2] (normalised). Returns [P, R, 2] normalised.
-  torch::Tensor DecodeNoGrad(const LstmKernel& kernel, const torch::Tensor& h0,
-                             const torch::Tensor& step0);
-
-  // The LstmKernels of the encoder and of the decoder (dec_embedding folded
-  // into its input layer), built from the parameters they copy; key: each
-  // parameter's (TensorImpl, data, version counter).
-  // With `whole`, the entire pass runs as one GeneratorKernel call.
+  // The inference kernels, built from the parameters they copy; key: each
+  // parameter's (TensorImpl, data, version counter). With `whole` the entire
+  // pass runs as one GeneratorKernel call; otherwise (decoder_map_read) the
+  // LibTorch pass runs its encoder through `encoder`.
   struct InferenceKernels {
     std::vector<std::tuple<const void*, const void*, int64_t>> key;
     std::optional<LstmKernel> encoder;
-    std::optional<LstmKernel> decoder;
     std::optional<GeneratorKernel> whole;
   };
   // The whole pass through kernels.whole (InferenceMode, inputs checked
